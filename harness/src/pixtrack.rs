@@ -62,6 +62,18 @@ pub enum ReferenceSource {
     StaticKeyframe,
 }
 
+fn default_strides() -> Vec<u32> {
+    tracker::features::DEFAULT_STRIDES.to_vec()
+}
+
+/// Query region-of-interest margin (full-resolution pixels) for a pyramid with `strides`: at least 12 pixels of
+/// the coarsest level, the support the default margin of 48 px gives stride 4 (σ_pre + 3σ_window of the gradient
+/// descriptor, measured in `AlignConfig::query_roi_margin`); `None` (whole-frame features) stays `None`.
+pub fn roi_margin_for(margin: Option<u32>, strides: &[u32]) -> Option<u32> {
+    let coarsest = strides.iter().copied().max().unwrap_or(1);
+    margin.map(|m| m.max(12 * coarsest))
+}
+
 fn default_keyframes_subdir() -> String {
     "views".into()
 }
@@ -83,6 +95,11 @@ pub struct PixTrackConfig {
     pub point_voxel_fraction: f64,
     /// Texture downsampling factor at load (the 4096² YCB textures alias at tracking scale).
     pub texture_downsample: u32,
+    /// Feature pyramid strides, coarse to fine (default `[4, 2, 1]`). A coarser first level (`[8, 4, 2, 1]`)
+    /// widens the basin for lateral starts (measured in `results/basin_notes.md`); `align.query_roi_margin` is then
+    /// raised to cover its support ([`roi_margin_for`]).
+    #[serde(default = "default_strides")]
+    pub strides: Vec<u32>,
     /// Rendered template or static keyframe as the reference.
     #[serde(default)]
     pub reference: ReferenceSource,
@@ -100,6 +117,7 @@ impl Default for PixTrackConfig {
             align: AlignConfig::default(),
             cache: Some(CacheConfig::default()),
             features: Features::Gradient,
+            strides: default_strides(),
             point_voxel_fraction: 1.0 / 50.0,
             texture_downsample: 4,
             reference: ReferenceSource::Render,
@@ -352,8 +370,11 @@ impl PixTrack {
     pub fn new(template: TemplateRenderer, points: Vec<Point3<f64>>, cfg: &PixTrackConfig, mode: Mode) -> Self {
         let renderer_kind = matches!(template, TemplateRenderer::Keyframes(_));
         let extractor: Box<dyn FeatureExtractor> = match cfg.features {
-            Features::Gradient => Box::new(GradientExtractor::new(GradientConfig::default())),
-            Features::Rgb => Box::new(RgbExtractor::default()),
+            Features::Gradient => Box::new(GradientExtractor::new(GradientConfig {
+                strides: cfg.strides.clone(),
+                ..GradientConfig::default()
+            })),
+            Features::Rgb => Box::new(RgbExtractor::new(cfg.strides.clone())),
         };
         let (renderer, cached): (Arc<dyn ReferenceRenderer>, _) = match &cfg.cache {
             Some(c) => {
@@ -366,6 +387,7 @@ impl PixTrack {
         if mode == Mode::Rgb {
             align.depth.enabled = false;
         }
+        align.query_roi_margin = roi_margin_for(align.query_roi_margin, &cfg.strides);
         let roi_from_pose = match renderer_kind {
             true => align.query_roi_margin.take(),
             false => None,
@@ -503,6 +525,24 @@ mod tests {
     use crate::protocol::ProtocolConfig;
     use crate::records::read_records;
     use crate::run::{run_eval, EvalConfig, Quiet, TrackJob};
+
+    #[test]
+    fn roi_margin_covers_the_coarsest_level() {
+        // The default pyramid keeps the measured 48 px; a stride-8 level needs twice that; off stays off.
+        assert_eq!(roi_margin_for(Some(48), &[4, 2, 1]), Some(48));
+        assert_eq!(roi_margin_for(Some(48), &[8, 4, 2, 1]), Some(96));
+        assert_eq!(roi_margin_for(Some(200), &[8, 4, 2, 1]), Some(200));
+        assert_eq!(roi_margin_for(None, &[8, 4, 2, 1]), None);
+    }
+
+    #[test]
+    fn configs_written_before_the_strides_field_read_with_the_default_pyramid() {
+        let mut v = serde_json::to_value(PixTrackConfig::default()).unwrap();
+        assert_eq!(v["strides"], serde_json::json!([4, 2, 1]));
+        v.as_object_mut().unwrap().remove("strides");
+        let back: PixTrackConfig = serde_json::from_value(v).unwrap();
+        assert_eq!(back.strides, vec![4, 2, 1]);
+    }
 
     #[test]
     fn tracks_the_real_mug_through_the_real_frames_in_both_modes() {

@@ -157,6 +157,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let done = || bar.inc(1);
     let align = args.tuning.align()?;
     let features = args.tuning.features()?;
+    let strides = args.tuning.strides()?;
     let method = |t: Template| {
         PixTrackMethod::new(
             root.models_dir(),
@@ -167,6 +168,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 cache: None,
                 align: align.clone(),
                 features,
+                strides: strides.clone(),
                 ..Default::default()
             },
         )

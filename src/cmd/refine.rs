@@ -132,6 +132,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ..Default::default()
     };
     cfg.features = args.tuning.features()?;
+    cfg.strides = args.tuning.strides()?;
     cfg.align = args.tuning.align()?;
     let method = PixTrackMethod::new(root.models_dir(), frames, cfg);
     let tracker = method.tracker(&args.object, mode)?;
