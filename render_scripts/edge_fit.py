@@ -13,8 +13,7 @@ origin so that its image scales by ±1, 2, 3 % (z / (1 ± s)); the GT shifted by
 (a lateral translation at the object's depth); and, with ``--pose-json`` (the JSON that
 ``pixtrack refine`` prints), that refinement's ``final_T_cam_obj``. A last search over scale and image
 shift around the GT reports the best-fitting candidate, so one can see whether the GT sits at the colour
-image's optimum. ``--edges depth`` scores against the edges of the sensor depth instead (frames with
-depth).
+image's optimum. ``--native data/0000`` reads a native YCB-Video frame (``-meta.mat`` poses) instead.
 """
 from __future__ import annotations
 
@@ -32,13 +31,16 @@ def parse_args(argv=None):
     p = argparse.ArgumentParser(prog="python -m render_scripts.edge_fit", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--gt-json", default=None, help="gt.json of the real frames (default <ycb>/real/0050/gt.json)")
-    p.add_argument("--frame", type=int, required=True, help="frame number listed in gt.json")
+    p.add_argument("--frame", type=int, help="frame number listed in gt.json")
     p.add_argument("--native", help="instead of gt.json: a native YCB-Video frame, e.g. data/0000 (under the "
                    "YCB root; its -meta.mat gives K and the GT poses)")
-    p.add_argument("--object", required=True, help="object name")
+    p.add_argument("--object", help="object name")
+    p.add_argument("--write-control", metavar="DIR",
+                   help="instead: write a control copy of gt.json's frames to DIR (the real frame with every "
+                   "listed object replaced by its mesh render at the GT; depth copied), for `pixtrack refine "
+                   "--gt-json DIR/gt.json`")
     p.add_argument("--pose-json", action="append", default=[],
                    help="a `pixtrack refine` JSON whose final_T_cam_obj is also scored (repeatable)")
-    p.add_argument("--edges", choices=["color", "depth"], default="color", help="edges of which image")
     p.add_argument("--trunc", type=float, default=8.0, help="truncation of the chamfer distance, px")
     p.add_argument("--canny", default="30,80", help="Canny thresholds on the 8-bit grey image")
     p.add_argument("--ycb-root", help="YCB data root (default $YCB_ROOT, else ../shared/ycb)")
@@ -49,25 +51,12 @@ def parse_args(argv=None):
     return p.parse_args(argv)
 
 
-def edge_distance(img: np.ndarray, kind: str, canny: tuple[int, int]) -> np.ndarray:
-    """Distance (px) from every pixel to the nearest edge pixel of ``img`` (colour or depth)."""
+def edge_distance(img: np.ndarray, canny: tuple[int, int]) -> np.ndarray:
+    """Distance (px) from every pixel to the nearest Canny edge pixel of the colour image ``img``."""
     import cv2
-    if kind == "color":
-        grey = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
-        grey = cv2.GaussianBlur(grey, (5, 5), 1.0)
-        edges = cv2.Canny(grey, canny[0], canny[1], L2gradient=True) > 0
-    else:
-        d = img.astype(np.float32)
-        valid = d > 0
-        dx = np.zeros_like(d)
-        dy = np.zeros_like(d)
-        dx[:, 1:] = np.abs(d[:, 1:] - d[:, :-1])
-        dy[1:] = np.abs(d[1:] - d[:-1])
-        both_x = np.zeros_like(valid)
-        both_x[:, 1:] = valid[:, 1:] & valid[:, :-1]
-        both_y = np.zeros_like(valid)
-        both_y[1:] = valid[1:] & valid[:-1]
-        edges = ((dx > 0.02) & both_x) | ((dy > 0.02) & both_y)
+    grey = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+    grey = cv2.GaussianBlur(grey, (5, 5), 1.0)
+    edges = cv2.Canny(grey, canny[0], canny[1], L2gradient=True) > 0
     return cv2.distanceTransform((~edges).astype(np.uint8), cv2.DIST_L2, 5)
 
 
@@ -149,8 +138,43 @@ def native_frame(root: Path, folder: str, frame: int) -> tuple[Path, dict]:
     return d / "gt.json", {"frames": [fr]}
 
 
+def write_control(root: Path, gt_path: Path, out: Path) -> None:
+    """The frames of ``gt_path`` with their objects replaced by mesh renders at the GT, and a gt.json, in ``out``.
+
+    On these frames colour and GT agree by construction while background, occluders' layout, camera
+    and noise stay real: what RGB refinement does there separates the pipeline from the object pixels."""
+    import shutil
+    from PIL import Image
+    from .pyrender_backend import PyrenderRenderer
+    gt = json.loads(gt_path.read_text())
+    out.mkdir(parents=True, exist_ok=True)
+    for fr in gt["frames"]:
+        r = PyrenderRenderer(fr["width"], fr["height"])
+        for i, (n, T) in enumerate(fr["objects"].items()):
+            r.add_mesh(ycb.load_object_mesh(root, n, max_texture=2048), i + 1)
+            r.set_pose(i, np.asarray(T, float))
+        rgb, _, label = r.render(np.asarray(fr["K"], float))
+        r.close()
+        img = np.asarray(Image.open(gt_path.parent / fr["color"]).convert("RGB")).copy()
+        img[label > 0] = rgb[label > 0]
+        Image.fromarray(img).save(out / fr["color"])
+        if fr.get("depth"):
+            shutil.copy(gt_path.parent / fr["depth"], out / fr["depth"])
+    gt["doc"] = f"Control copy of {gt_path} (objects replaced by mesh renders at the GT). " + gt.get("doc", "")
+    (out / "gt.json").write_text(json.dumps(gt))
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
+    if args.write_control:
+        root = ycb.find_ycb_root(args.ycb_root)
+        gt_path = Path(args.gt_json) if args.gt_json else root / "real" / "0050" / "gt.json"
+        write_control(root, gt_path, Path(args.write_control))
+        print(f"edge_fit: wrote the control frames of {gt_path} to {args.write_control}")
+        return 0
+    if args.frame is None or args.object is None:
+        print("edge_fit: --frame and --object are needed (or --write-control)", file=sys.stderr)
+        return 2
     import cv2  # noqa: F401  (fail early without opencv)
     from PIL import Image
     from .pyrender_backend import PyrenderRenderer
@@ -165,15 +189,9 @@ def main(argv=None) -> int:
         print(f"edge_fit: frame {args.frame} / {args.object} not in {gt_path}", file=sys.stderr)
         return 2
     K = np.asarray(fr["K"], float)
-    if args.edges == "color":
-        img = np.asarray(Image.open(gt_path.parent / fr["color"]).convert("RGB"))
-    else:
-        if not fr.get("depth"):
-            print(f"edge_fit: frame {args.frame} has no depth", file=sys.stderr)
-            return 2
-        img = np.asarray(Image.open(gt_path.parent / fr["depth"])).astype(np.float32) / 10000.0
+    img = np.asarray(Image.open(gt_path.parent / fr["color"]).convert("RGB"))
     canny = tuple(int(v) for v in args.canny.split(","))
-    dist = edge_distance(img, args.edges, canny)
+    dist = edge_distance(img, canny)
     r = PyrenderRenderer(fr["width"], fr["height"])
     names = list(fr["objects"])
     for i, n in enumerate(names):
@@ -182,9 +200,7 @@ def main(argv=None) -> int:
     me = names.index(args.object)
     T_gt = np.asarray(fr["objects"][args.object], float)
 
-    grey = None
-    if args.edges == "color":
-        grey = img.astype(np.float32).mean(axis=2)
+    grey = img.astype(np.float32).mean(axis=2)
 
     def render_at(T):
         r.set_pose(me, T)
@@ -215,25 +231,24 @@ def main(argv=None) -> int:
     # frame with the scene's mesh render pasted in at the GT (its silhouette is exact by construction, so
     # its offsets are the measuring method's own bias from texture near the outline).
     prof = []
-    if grey is not None:
-        rgb_gt, _, label_gt, _ = render_at(T_gt)
-        ctrl = img.copy()
-        ctrl[label_gt > 0] = rgb_gt[label_gt > 0]
-        ctrl_grey = ctrl.astype(np.float32).mean(axis=2)
-        prof.append(("control (mesh render pasted at GT)", offsets(T_gt, ctrl_grey)))
-        for name, T in poses:
-            prof.append((f"real, outline of {name}", offsets(T, grey)))
-        for s in (-0.02, 0.02):
-            prof.append((f"real, outline of GT scale {1 + s:.2f}", offsets(scaled(T_gt, s), grey)))
-        # The scale at which the real image's mean offset equals the control's: where the colour image
-        # puts the outline, expressed as a move along the viewing ray.
-        target = prof[0][1]["mean_px"]
-        scan = [(s, offsets(scaled(T_gt, s), grey)["mean_px"])
-                for s in np.arange(-0.05, 0.0201, 0.005)]
-        s_fit = min(scan, key=lambda v: abs(v[1] - target))[0]
-        dist_gt = float(np.linalg.norm(T_gt[:3, 3]))
-        implied = {"scale": 1 + float(s_fit), "along_ray_mm": 1000 * dist_gt * (1 / (1 + s_fit) - 1)}
-    if args.png and grey is not None:
+    rgb_gt, _, label_gt, _ = render_at(T_gt)
+    ctrl = img.copy()
+    ctrl[label_gt > 0] = rgb_gt[label_gt > 0]
+    ctrl_grey = ctrl.astype(np.float32).mean(axis=2)
+    prof.append(("control (mesh render pasted at GT)", offsets(T_gt, ctrl_grey)))
+    for name, T in poses:
+        prof.append((f"real, outline of {name}", offsets(T, grey)))
+    for s in (-0.02, 0.02):
+        prof.append((f"real, outline of GT scale {1 + s:.2f}", offsets(scaled(T_gt, s), grey)))
+    # The scale at which the real image's mean offset equals the control's: where the colour image
+    # puts the outline, expressed as a move along the viewing ray.
+    target = prof[0][1]["mean_px"]
+    scan = [(s, offsets(scaled(T_gt, s), grey)["mean_px"])
+            for s in np.arange(-0.05, 0.0201, 0.005)]
+    s_fit = min(scan, key=lambda v: abs(v[1] - target))[0]
+    dist_gt = float(np.linalg.norm(T_gt[:3, 3]))
+    implied = {"scale": 1 + float(s_fit), "along_ray_mm": 1000 * dist_gt * (1 / (1 + s_fit) - 1)}
+    if args.png:
         draw = [(T_gt, (0, 255, 0))] + [(T, (255, 0, 0)) for _, T in poses[1:]]
         masks = [render_at(T)[3] for T, _ in draw]
         ys, xs = np.nonzero(masks[0])
@@ -254,7 +269,7 @@ def main(argv=None) -> int:
                 if sc < best[1]:
                     best = ((round(float(s), 3), du, dv), sc)
     r.close()
-    print(f"edge_fit: {args.object} frame {args.frame}, {args.edges} edges, chamfer truncated at "
+    print(f"edge_fit: {args.object} frame {args.frame}, colour edges, chamfer truncated at "
           f"{args.trunc} px")
     print(f"{'candidate':<44} {'n':>5} {'mean_trunc':>10} {'median':>7} {'<=1px':>6}")
     for name, s in rows:
@@ -262,17 +277,16 @@ def main(argv=None) -> int:
               f"{100 * s['within_1px']:>5.1f}%")
     print(f"best of scale -5..+3 % x shift -3..3 px: scale {1 + best[0][0]:.3f}, shift ({best[0][1]:+d},"
           f"{best[0][2]:+d}) px, mean_trunc {best[1]:.3f}")
-    if prof:
-        print("strongest grey step along the outline normal within 6 px (+ = outside the outline):")
-        print(f"{'image / outline':<44} {'n':>5} {'median':>7} {'mean':>6} {'|t|<=1':>6}")
-        for name, o in prof:
-            print(f"{name:<44} {o['n']:>5} {o['median_px']:>+7.2f} {o['mean_px']:>+6.2f} "
-                  f"{100 * o['within_1px']:>5.1f}%")
-    if prof:
-        print(f"colour-implied scale (real mean offset = control's): {implied['scale']:.3f}, i.e. the object "
-              f"{implied['along_ray_mm']:+.1f} mm along the viewing ray from the GT")
+    print("strongest grey step along the outline normal within 6 px (+ = outside the outline):")
+    print(f"{'image / outline':<44} {'n':>5} {'median':>7} {'mean':>6} {'|t|<=1':>6}")
+    for name, o in prof:
+        print(f"{name:<44} {o['n']:>5} {o['median_px']:>+7.2f} {o['mean_px']:>+6.2f} "
+              f"{100 * o['within_1px']:>5.1f}%")
+    print(f"colour-implied scale (real mean offset = control's): {implied['scale']:.3f}, i.e. the object "
+          f"{implied['along_ray_mm']:+.1f} mm along the viewing ray from the GT")
     if args.json_out:
-        Path(args.json_out).write_text(json.dumps({"rows": rows, "best": best, "offsets": prof, "implied": implied if prof else None}, indent=1))
+        Path(args.json_out).write_text(json.dumps({"rows": rows, "best": best, "offsets": prof, "implied": implied},
+                                                  indent=1))
     return 0
 
 

@@ -33,7 +33,7 @@ def test_outline_of_own_edges_scores_best():
     depth = np.where(label > 0, 1.0, 0.0).astype(np.float32)
     outline = edge_fit.own_outline(label, depth, 1)
     assert outline.sum() > 100
-    dist = edge_fit.edge_distance(image_of(disc(30)), "color", (30, 80))
+    dist = edge_fit.edge_distance(image_of(disc(30)), (30, 80))
     own = edge_fit.score(dist, outline, 8.0)
     small = edge_fit.score(dist, edge_fit.own_outline(disc(27).astype(np.uint8), depth, 1), 8.0)
     assert own["mean_trunc_px"] < 1.0
