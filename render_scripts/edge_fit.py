@@ -35,6 +35,9 @@ def parse_args(argv=None):
     p.add_argument("--native", help="instead of gt.json: a native YCB-Video frame, e.g. data/0000 (under the "
                    "YCB root; its -meta.mat gives K and the GT poses)")
     p.add_argument("--object", help="object name")
+    p.add_argument("--write-gt-json", metavar="DIR",
+                   help="with --native: write the frame (colour, depth, K, GT poses) as DIR/gt.json + images, the "
+                   "format of real/0050/gt.json, for `pixtrack refine/basin --gt-json`")
     p.add_argument("--write-control", metavar="DIR",
                    help="instead: write a control copy of gt.json's frames to DIR (the real frame with every "
                    "listed object replaced by its mesh render at the GT; depth copied), for `pixtrack refine "
@@ -166,6 +169,23 @@ def write_control(root: Path, gt_path: Path, out: Path) -> None:
 
 def main(argv=None) -> int:
     args = parse_args(argv)
+    if args.write_gt_json:
+        if not (args.native and args.frame):
+            print("edge_fit: --write-gt-json needs --native and --frame", file=sys.stderr)
+            return 2
+        import shutil
+        root = ycb.find_ycb_root(args.ycb_root)
+        src, gt = native_frame(root, args.native, args.frame)
+        out = Path(args.write_gt_json)
+        out.mkdir(parents=True, exist_ok=True)
+        fr = gt["frames"][0]
+        fr["video"] = Path(args.native).name
+        for key in ("color", "depth"):
+            shutil.copy(src.parent / fr[key], out / fr[key])
+        gt["doc"] = f"{args.native} frame {args.frame} from its -meta.mat (poses 4x4 object-to-camera, metres, frame Y)"
+        (out / "gt.json").write_text(json.dumps(gt))
+        print(f"edge_fit: wrote {out / 'gt.json'}")
+        return 0
     if args.write_control:
         root = ycb.find_ycb_root(args.ycb_root)
         gt_path = Path(args.gt_json) if args.gt_json else root / "real" / "0050" / "gt.json"
