@@ -108,6 +108,10 @@ pub struct MaskConfig {
     /// Points nearer than this many *level* pixels to the reference silhouette are left out at that level: their
     /// features mix in the render's empty background, which the frame does not share (0 keeps every point).
     pub silhouette_margin: f64,
+    /// Upper bound of that margin in *full-resolution* pixels (`None` = no bound). The default 12 px equals
+    /// 3 level pixels at stride 4, so it only matters for a coarser level (stride 8 would otherwise leave out
+    /// everything within 24 px of the silhouette: most of a narrow object such as the mustard bottle).
+    pub silhouette_margin_max_px: Option<f64>,
     /// Query segmentation mask ([`super::query_mask`]): `Some(r)` samples the query only where the reference's
     /// opacity at the previous pose (≥ `min_opacity`), dilated by `r` full-resolution pixels, covers it (features
     /// elsewhere become 0); `None` samples the whole query.
@@ -125,6 +129,7 @@ impl Default for MaskConfig {
             occlusion_median: true,
             occlusion_skip_levels: 0,
             silhouette_margin: 3.0,
+            silhouette_margin_max_px: Some(12.0),
             query_mask_radius: None,
         }
     }

@@ -21,7 +21,7 @@ use super::config::AlignConfig;
 use super::query::QueryFrame;
 use super::reference::PreparedReference;
 use super::report::{AlignReport, LevelReport, Termination};
-use super::residuals::{accumulate, participating};
+use super::residuals::{accumulate, participating_capped};
 use super::solve::{damped_step, SolveMethod};
 use crate::lie::camera::project;
 use crate::lie::se3::{left_perturb, tangent_omega, tangent_t};
@@ -202,7 +202,8 @@ fn optimize_level(
 ) -> (Pose, LevelReport) {
     let t0 = Instant::now();
     let lm = &cfg.lm;
-    let points = participating(prep, level, weights, cfg.masks.silhouette_margin);
+    let cap = cfg.masks.silhouette_margin_max_px.unwrap_or(f64::INFINITY);
+    let points = participating_capped(prep, level, weights, cfg.masks.silhouette_margin, cap);
     let mut report = LevelReport {
         stride: prep.strides[level],
         iterations: 0,

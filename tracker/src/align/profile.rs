@@ -13,7 +13,7 @@ use super::config::AlignConfig;
 use super::optimizer::occlusion_weights;
 use super::query::QueryFrame;
 use super::reference::{ReferenceRenderer, RenderError};
-use super::residuals::{accumulate, participating};
+use super::residuals::{accumulate, participating_capped};
 use crate::features::FeatureExtractor;
 
 /// The cost of one level at one pose.
@@ -46,7 +46,13 @@ pub fn cost_profile(
     let q = roi_query.as_ref().unwrap_or(query);
     let (weights, _) = occlusion_weights(&prep, q, reference_pose, cfg);
     let levels: Vec<(usize, Vec<usize>)> = (0..prep.strides.len())
-        .map(|l| (l, participating(&prep, l, &weights, cfg.masks.silhouette_margin)))
+        .map(|l| {
+            let cap = cfg.masks.silhouette_margin_max_px.unwrap_or(f64::INFINITY);
+            (
+                l,
+                participating_capped(&prep, l, &weights, cfg.masks.silhouette_margin, cap),
+            )
+        })
         .collect();
     Ok(poses
         .iter()

@@ -53,7 +53,19 @@ pub fn J_z_xi(p_cam: &Point3<f64>) -> RowVector6<f64> {
 /// The points taking part at `level`: positive weight, a reference feature there, and at least `margin` level
 /// pixels from the reference silhouette.
 pub fn participating(prep: &PreparedReference, level: usize, weights: &[f64], margin: f64) -> Vec<usize> {
-    let min_dist = margin * prep.strides[level] as f64;
+    participating_capped(prep, level, weights, margin, f64::INFINITY)
+}
+
+/// [`participating`] with the silhouette distance capped at `max_px` full-resolution pixels: `min(margin·stride,
+/// max_px)` (`MaskConfig::silhouette_margin_max_px`), so that a coarse level does not drop a narrow object's points.
+pub fn participating_capped(
+    prep: &PreparedReference,
+    level: usize,
+    weights: &[f64],
+    margin: f64,
+    max_px: f64,
+) -> Vec<usize> {
+    let min_dist = (margin * prep.strides[level] as f64).min(max_px);
     (0..prep.points_obj.len())
         .filter(|&i| weights[i] > 0.0 && prep.valid[level][i] && prep.silhouette_distance[i] as f64 >= min_dist)
         .collect()
@@ -169,6 +181,36 @@ mod tests {
     use crate::lie::testing::{fd_relative_error, Rng};
     use crate::lie::{left_perturb, Tangent};
     use geometry::Intrinsics;
+
+    /// Four points at 2, 10, 20 and 30 full-resolution pixels from the silhouette, seen at strides 8 and 4.
+    fn prep_at_distances() -> PreparedReference {
+        let n = 4;
+        PreparedReference {
+            t_cam_obj: geometry::Pose::identity(),
+            strides: vec![8, 4],
+            channels: 1,
+            points_obj: vec![Point3::origin(); n],
+            weights: vec![1.0; n],
+            depth_ref: vec![1.0; n],
+            features: vec![vec![0.0; n]; 2],
+            valid: vec![vec![true; n]; 2],
+            silhouette_distance: vec![2.0, 10.0, 20.0, 30.0],
+            candidates: n,
+        }
+    }
+
+    #[test]
+    fn silhouette_margin_cap_keeps_a_coarse_level_from_dropping_points() {
+        let prep = prep_at_distances();
+        let w = vec![1.0; 4];
+        // Margin 3 level pixels: 24 px at stride 8 keeps only the point at 30 px, 12 px at stride 4 two points.
+        assert_eq!(participating(&prep, 0, &w, 3.0), vec![3]);
+        assert_eq!(participating(&prep, 1, &w, 3.0), vec![2, 3]);
+        // Capped at 12 px, stride 8 keeps what stride 4 keeps; stride 4 is unchanged; no cap = no change.
+        assert_eq!(participating_capped(&prep, 0, &w, 3.0, 12.0), vec![2, 3]);
+        assert_eq!(participating_capped(&prep, 1, &w, 3.0, 12.0), vec![2, 3]);
+        assert_eq!(participating_capped(&prep, 0, &w, 3.0, f64::INFINITY), vec![3]);
+    }
 
     #[test]
     fn depth_jacobian_matches_finite_differences() {
