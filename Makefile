@@ -203,8 +203,22 @@ nightly: build-release ## fixed subset in both modes vs results/baseline.json ->
 	done
 	$(PIXTRACK) nightly $(RUNS)/nightly/rgb/frames.csv $(RUNS)/nightly/rgbd/frames.csv $(if $(UPDATE_BASELINE),--update-baseline,)
 
-bench-track: ## tracking fps per object at 640x480, RGB and RGB-D, cache on and off, per-stage split (synthetic scene; release)
-	$(CARGO) test --release -p tracker --lib bench_track_640x480 -- --ignored --nocapture
+# Real clips: the NeRF-template tracker on BENCH_FRAMES of one twin video per paper object (BENCH_TRACKS,
+# object:video), RGB and RGB-D, cache on and off, BENCH_REPEATS interleaved repetitions -> results/bench_track.md.
+# Without the twin or an object's NeRF asset it says so and runs the synthetic-scene bench instead.
+BENCH_TRACKS  ?= 003_cracker_box:0050 004_sugar_box:0049 006_mustard_bottle:0050 021_bleach_cleanser:0051 035_power_drill:0050
+BENCH_FRAMES  ?= 1:100
+BENCH_REPEATS ?= 1
+BENCH_NOTE    ?= Command: \`make bench-track\` (\`pixtrack bench-track --frames $(BENCH_FRAMES) --repeats $(BENCH_REPEATS)\`), commit $(shell git rev-parse --short HEAD), $(shell date -u +%Y-%m-%d), $(shell nproc) CPU cores, load average at start $(shell cut -d' ' -f1-3 /proc/loadavg 2>/dev/null). Twin clips at 640×480, frames $(BENCH_FRAMES), oracle relocalisation; fps = frames / total step time (frame decoding excluded). The machine is shared: timings move with its load.
+
+bench-track: build-release ## tracking fps per object at 640x480 on twin clips, RGB and RGB-D, cache on and off, per-stage split -> results/bench_track.md
+	@if [ -f $(TWIN_OUT)/image_sets/classes.txt ] && $(foreach t,$(BENCH_TRACKS),[ -f work/objects/$(firstword $(subst :, ,$(t)))/manifest.json ] && [ -d $(TWIN_OUT)/data/$(lastword $(subst :, ,$(t))) ] &&) true; then \
+	  $(PIXTRACK) bench-track --dataset $(TWIN_OUT) --tracks $(subst $(space),$(comma),$(BENCH_TRACKS)) --frames $(BENCH_FRAMES) \
+	    --repeats $(BENCH_REPEATS) --report results/bench_track.md --note "$(BENCH_NOTE)"; \
+	else \
+	  echo "bench-track: SKIP the real clips ($(TWIN_OUT) or a NeRF asset in work/objects/ is missing: make twin, make nerf OBJ=...); running the synthetic-scene bench instead"; \
+	  $(CARGO) test --release -p tracker --lib bench_track_640x480 -- --ignored --nocapture; \
+	fi
 # --- end harness targets ---
 # --- baselines targets ---
 # Every method on the same twin frames, interleaved per object so that their fps are measured under the same load

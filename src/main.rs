@@ -35,6 +35,8 @@ enum Command {
     Refine(cmd::refine::Args),
     /// Basin of convergence: seeded perturbations of the GT on real and rendered frames -> results/basin.md.
     Basin(cmd::basin::Args),
+    /// Tracking speed per object on fixed twin clips, RGB and RGB-D, cache on and off, per-stage split.
+    BenchTrack(cmd::bench::Args),
 }
 
 fn main() {
@@ -54,6 +56,7 @@ fn main() {
         Command::Nightly(args) => cmd::nightly::run(args),
         Command::Refine(args) => cmd::refine::run(args),
         Command::Basin(args) => cmd::basin::run(args),
+        Command::BenchTrack(args) => cmd::bench::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

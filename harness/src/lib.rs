@@ -10,6 +10,7 @@ pub mod baselines;
 pub mod baselines_table;
 pub mod basin;
 pub mod basin_report;
+pub mod bench;
 pub mod bop_export;
 pub mod demo;
 pub mod error;

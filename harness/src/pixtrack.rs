@@ -301,14 +301,27 @@ impl Method for PixTrackMethod {
     type Tracker = PixTrack;
 
     fn tracker(&self, object: &str, mode: Mode) -> Result<PixTrack> {
-        if self.cfg.reference == ReferenceSource::StaticKeyframe {
-            let dir = self.cfg.assets.join(object).join(&self.cfg.keyframes_subdir);
+        self.tracker_with(object, mode, &self.cfg)
+    }
+
+    fn model(&self, object: &str) -> Result<(Vec<Point3<f64>>, f64)> {
+        let m = load_object_model(&self.models_dir, object, Some(&self.frames), 0)?;
+        Ok((m.points, m.diameter_m))
+    }
+}
+
+impl PixTrackMethod {
+    /// A tracker of `object` configured by `cfg` instead of the method's own settings (the assets loaded so far
+    /// are reused): lets a benchmark compare settings without loading each NeRF again.
+    pub fn tracker_with(&self, object: &str, mode: Mode, cfg: &PixTrackConfig) -> Result<PixTrack> {
+        if cfg.reference == ReferenceSource::StaticKeyframe {
+            let dir = cfg.assets.join(object).join(&cfg.keyframes_subdir);
             let kf = KeyframeRenderer::load(&dir, 8)?;
             let diameter = self.frames.get(object)?.bop_diameter_mm / 1000.0;
-            let points = kf.points(diameter * self.cfg.point_voxel_fraction, 2);
-            return Ok(PixTrack::new(TemplateRenderer::Keyframes(kf), points, &self.cfg, mode));
+            let points = kf.points(diameter * cfg.point_voxel_fraction, 2);
+            return Ok(PixTrack::new(TemplateRenderer::Keyframes(kf), points, cfg, mode));
         }
-        let (inner, points): (TemplateRenderer, Vec<Point3<f64>>) = match self.cfg.template {
+        let (inner, points): (TemplateRenderer, Vec<Point3<f64>>) = match cfg.template {
             Template::Nerf => {
                 let (grid, points) = self.nerf(object)?;
                 (TemplateRenderer::Nerf(BakedGridRenderer::new(grid, &points, 8)), points)
@@ -316,10 +329,7 @@ impl Method for PixTrackMethod {
             Template::Mesh => {
                 let mesh = load_mesh_y(&self.models_dir, object, &self.frames)?;
                 let texture = match &mesh.texture {
-                    Some(p) => Some(downsample(
-                        &datasets::image_io::read_color(p)?,
-                        self.cfg.texture_downsample,
-                    )),
+                    Some(p) => Some(downsample(&datasets::image_io::read_color(p)?, cfg.texture_downsample)),
                     None => None,
                 };
                 let renderer = MeshRenderer {
@@ -334,16 +344,11 @@ impl Method for PixTrackMethod {
                     margin: 8,
                 };
                 let diameter = self.frames.get(object)?.bop_diameter_mm / 1000.0;
-                let points = renderer.surface_points(diameter * self.cfg.point_voxel_fraction);
+                let points = renderer.surface_points(diameter * cfg.point_voxel_fraction);
                 (TemplateRenderer::Mesh(renderer), points)
             }
         };
-        Ok(PixTrack::new(inner, points, &self.cfg, mode))
-    }
-
-    fn model(&self, object: &str) -> Result<(Vec<Point3<f64>>, f64)> {
-        let m = load_object_model(&self.models_dir, object, Some(&self.frames), 0)?;
-        Ok((m.points, m.diameter_m))
+        Ok(PixTrack::new(inner, points, cfg, mode))
     }
 }
 
@@ -475,6 +480,7 @@ impl TrackStep<Frame> for PixTrack {
         let misses_before = self.cached.as_ref().map(|c| c.stats().misses);
         let mut info = StepInfo {
             ms_features: query.extract_seconds * 1000.0,
+            ms_query_features: query.extract_seconds * 1000.0,
             ..Default::default()
         };
         match self.refine_from(&query, &self.pose.clone()) {
@@ -486,7 +492,10 @@ impl TrackStep<Frame> for PixTrack {
                     .map(|p| p.levels.iter().map(|l| l.iterations as u32).sum::<u32>())
                     .sum();
                 info.ms_render = rep.render_seconds * 1000.0;
-                info.ms_optimize = (rep.prepare_seconds + rep.align_seconds) * 1000.0;
+                info.ms_ref_features = rep.reference_features_seconds * 1000.0;
+                info.ms_query_features += rep.query_features_seconds * 1000.0;
+                info.ms_features = info.ms_ref_features + info.ms_query_features;
+                info.ms_optimize = rep.align_seconds * 1000.0;
             }
             Err(e) => tracing::debug!("frame {}: refine failed, keeping the previous pose: {e}", frame.frame),
         }

@@ -52,8 +52,12 @@ pub struct StepInfo {
     pub iterations: u32,
     /// Reference render time, milliseconds.
     pub ms_render: f64,
-    /// Feature extraction time, milliseconds.
+    /// Feature extraction time, milliseconds (`ms_ref_features + ms_query_features` where the method splits it).
     pub ms_features: f64,
+    /// Of `ms_features`: the reference side (compositing, visibility, reference features), milliseconds.
+    pub ms_ref_features: f64,
+    /// Of `ms_features`: the query frame's features, milliseconds.
+    pub ms_query_features: f64,
     /// Optimisation time, milliseconds.
     pub ms_optimize: f64,
     /// Whole step, milliseconds (measured by the protocol when the tracker leaves it 0).

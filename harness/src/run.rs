@@ -192,7 +192,8 @@ pub fn run_eval<M: Method>(cfg: &EvalConfig, method: &M, progress: &dyn Progress
     Ok(scored)
 }
 
-fn load(seq: &YcbVideoSequence, n: u32, class_id: u32, mode: Mode) -> Result<(u32, Frame, Pose)> {
+/// Frame `n` of `seq` (depth dropped in RGB mode) with the ground truth of class `class_id`.
+pub fn load(seq: &YcbVideoSequence, n: u32, class_id: u32, mode: Mode) -> Result<(u32, Frame, Pose)> {
     let mut f = seq.frame(n)?;
     if mode == Mode::Rgb {
         f.depth = None;

@@ -1,5 +1,6 @@
 //! One module per `pixtrack` subcommand: its `Args` (clap) and its `run`.
 pub mod basin;
+pub mod bench;
 pub mod demo;
 pub mod eval;
 pub mod inspect;

@@ -42,8 +42,15 @@ pub struct RefineReport {
     pub passes: Vec<AlignReport>,
     /// Seconds spent rendering references.
     pub render_seconds: f64,
-    /// Seconds spent compositing, extracting reference (and region-of-interest query) features, visibility.
+    /// Seconds spent compositing, extracting reference (and region-of-interest query) features, visibility:
+    /// `reference_features_seconds + query_features_seconds`.
     pub prepare_seconds: f64,
+    /// Of `prepare_seconds`: the reference side (query mask, compositing, visibility, reference features).
+    #[serde(default)]
+    pub reference_features_seconds: f64,
+    /// Of `prepare_seconds`: the query's region-of-interest features (0 when the frame brought its own).
+    #[serde(default)]
+    pub query_features_seconds: f64,
     /// Seconds spent in the optimizer.
     pub align_seconds: f64,
 }
@@ -52,12 +59,25 @@ pub struct RefineReport {
 /// when configured, the query's region-of-interest features; with `masks.query_mask_radius`, both images are
 /// restricted to the reference's dilated opacity ([`QueryMask`]) before their features are extracted.
 pub(crate) fn prepare_pass(
-    mut view: ReferenceView,
+    view: ReferenceView,
     points_obj: &[Point3<f64>],
     extractor: &dyn FeatureExtractor,
     query: &QueryFrame,
     cfg: &AlignConfig,
 ) -> (PreparedReference, Option<QueryFrame>) {
+    let (prep, roi_query, _) = prepare_pass_timed(view, points_obj, extractor, query, cfg);
+    (prep, roi_query)
+}
+
+/// [`prepare_pass`], also returning its wall time split as `[reference side, query features]`, seconds.
+fn prepare_pass_timed(
+    mut view: ReferenceView,
+    points_obj: &[Point3<f64>],
+    extractor: &dyn FeatureExtractor,
+    query: &QueryFrame,
+    cfg: &AlignConfig,
+) -> (PreparedReference, Option<QueryFrame>, [f64; 2]) {
+    let t0 = Instant::now();
     let [x0, y0] = view.crop_offset;
     let roi = match (cfg.query_roi_margin, cfg.masks.query_mask_radius) {
         (Some(m), _) => Some([
@@ -87,8 +107,10 @@ pub(crate) fn prepare_pass(
         m.apply(&mut view.rgb, view.crop_offset);
     }
     let prep = PreparedReference::new(&view, points_obj, extractor, &cfg.masks);
+    let t1 = Instant::now();
     let roi_query = roi.map(|roi| query.with_roi_masked(extractor, roi, mask.as_ref()));
-    (prep, roi_query)
+    let t2 = Instant::now();
+    (prep, roi_query, [(t1 - t0).as_secs_f64(), (t2 - t1).as_secs_f64()])
 }
 
 /// Refines `init` against `query` for the object `renderer` draws, whose surface points are `points_obj`.
@@ -102,7 +124,8 @@ pub fn refine(
 ) -> Result<RefineReport, RefineError> {
     let mut pose = *init;
     let mut passes = Vec::new();
-    let (mut render_s, mut prep_s, mut align_s) = (0.0, 0.0, 0.0);
+    let (mut render_s, mut align_s) = (0.0, 0.0);
+    let (mut ref_s, mut query_s) = (0.0, 0.0);
     let mut last_render: Option<Pose> = None;
     for _ in 0..cfg.passes.max(1) {
         let t0 = Instant::now();
@@ -115,13 +138,13 @@ pub fn refine(
             break;
         }
         last_render = Some(view.t_cam_obj);
-        let (prep, roi_query) = prepare_pass(view, points_obj, extractor, query, cfg);
+        let (prep, roi_query, [r_s, q_s]) = prepare_pass_timed(view, points_obj, extractor, query, cfg);
+        ref_s += r_s;
+        query_s += q_s;
         let q = roi_query.as_ref().unwrap_or(query);
         let t2 = Instant::now();
         let rep = align(&prep, q, &pose, cfg)?;
-        let t3 = Instant::now();
-        prep_s += (t2 - t1).as_secs_f64();
-        align_s += (t3 - t2).as_secs_f64();
+        align_s += t2.elapsed().as_secs_f64();
         pose = rep.pose;
         passes.push(rep);
     }
@@ -130,7 +153,9 @@ pub fn refine(
         termination: passes.last().map_or(Termination::TooFewPoints, |p| p.termination),
         passes,
         render_seconds: render_s,
-        prepare_seconds: prep_s,
+        prepare_seconds: ref_s + query_s,
+        reference_features_seconds: ref_s,
+        query_features_seconds: query_s,
         align_seconds: align_s,
     })
 }
