@@ -6,7 +6,8 @@
 //! are interleaved `repeats` times so that they see the same machine load. Timings are the tracker's own
 //! per-stage timings ([`crate::protocol::StepInfo`]): reference render, reference side of the preparation
 //! (compositing, visibility, reference features), query features, LM, and the rest of the step ("other": frame
-//! conversion, cache look-up, masks). Accuracy (median ADD, ADD below 5 and 15 % of the diameter,
+//! conversion, cache look-up, masks). Reference and query features are extracted concurrently, so their own times
+//! overlap: "other" is the step less render, LM and the *wall* time of the preparation. Accuracy (median ADD, ADD below 5 and 15 % of the diameter,
 //! relocalisations) is reported beside the speed so that a faster setting cannot hide a loss.
 
 use crate::error::{HarnessError, Result};
@@ -100,7 +101,8 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 fn stage(s: &Scored) -> [f64; 6] {
     let i = &s.info;
-    let other = (i.ms_total - i.ms_render - i.ms_ref_features - i.ms_query_features - i.ms_optimize).max(0.0);
+    // ms_features is the wall time of the preparation, in which reference and query features overlap
+    let other = (i.ms_total - i.ms_render - i.ms_features - i.ms_optimize).max(0.0);
     [
         i.ms_render,
         i.ms_ref_features,
@@ -321,7 +323,7 @@ mod tests {
                 ms_render: ms[0],
                 ms_ref_features: ms[1],
                 ms_query_features: ms[2],
-                ms_features: ms[1] + ms[2],
+                ms_features: ms[1].max(ms[2]),
                 ms_optimize: ms[3],
                 ms_total: ms[4],
             },
@@ -345,8 +347,9 @@ mod tests {
         assert!((r.fps - 40.0).abs() < 1e-9);
         assert!((r.mean.total - 25.0).abs() < 1e-9 && (r.median.total - 20.0).abs() < 1e-9);
         assert!((r.mean.render - 2.5).abs() < 1e-9 && r.median.render == 0.0);
-        // other = total − the stages: 10 ms on the miss, 0 on the hits.
-        assert!((r.mean.other - 2.5).abs() < 1e-9);
+        // other = total − render − preparation wall time (max of the overlapping feature stages here) − LM:
+        // 15 ms on the miss, 5 on the hits.
+        assert!((r.mean.other - 7.5).abs() < 1e-9 && (r.median.other - 5.0).abs() < 1e-9);
         assert!((r.hit_rate - 0.75).abs() < 1e-12);
         // The failed frame counts as an infinite error: median of {1, 2, 3, ∞} mm = 2.5 mm.
         assert!((r.median_add_mm - 2.5).abs() < 1e-9);

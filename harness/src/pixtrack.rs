@@ -494,7 +494,8 @@ impl TrackStep<Frame> for PixTrack {
                 info.ms_render = rep.render_seconds * 1000.0;
                 info.ms_ref_features = rep.reference_features_seconds * 1000.0;
                 info.ms_query_features += rep.query_features_seconds * 1000.0;
-                info.ms_features = info.ms_ref_features + info.ms_query_features;
+                // wall time of the preparation (reference and query features overlap)
+                info.ms_features = rep.prepare_seconds * 1000.0 + query.extract_seconds * 1000.0;
                 info.ms_optimize = rep.align_seconds * 1000.0;
             }
             Err(e) => tracing::debug!("frame {}: refine failed, keeping the previous pose: {e}", frame.frame),

@@ -52,11 +52,11 @@ pub struct StepInfo {
     pub iterations: u32,
     /// Reference render time, milliseconds.
     pub ms_render: f64,
-    /// Feature extraction time, milliseconds (`ms_ref_features + ms_query_features` where the method splits it).
+    /// Feature extraction time (reference and query), wall time, milliseconds.
     pub ms_features: f64,
-    /// Of `ms_features`: the reference side (compositing, visibility, reference features), milliseconds.
+    /// The reference side of `ms_features` (compositing, visibility, reference features), its own time, ms.
     pub ms_ref_features: f64,
-    /// Of `ms_features`: the query frame's features, milliseconds.
+    /// The query frame's features, its own time, ms (may overlap `ms_ref_features` where they run concurrently).
     pub ms_query_features: f64,
     /// Optimisation time, milliseconds.
     pub ms_optimize: f64,

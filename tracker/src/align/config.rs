@@ -155,6 +155,9 @@ pub struct AlignConfig {
     /// [`super::QueryFrame`] already has. The margin must cover the descriptor's support at the coarsest level
     /// (measured: 32 px lost 1 of 100 RGB-D trials and 2 of 30 occluded ones at stride 4; 48 px lost none).
     pub query_roi_margin: Option<u32>,
+    /// Extra pixels on each side of the extracted query region beyond `query_roi_margin`, so that the next pass of
+    /// the same frame, whose reference crop moved by a few pixels, can reuse the features ([`super::roi`]).
+    pub query_roi_slack: u32,
 }
 
 impl Default for AlignConfig {
@@ -168,6 +171,7 @@ impl Default for AlignConfig {
             passes: 2,
             composite_background: true,
             query_roi_margin: Some(48),
+            query_roi_slack: 8,
         }
     }
 }

@@ -27,6 +27,7 @@ pub mod refine;
 pub mod report;
 pub mod residuals;
 pub mod robust;
+pub mod roi;
 pub mod solve;
 pub mod synthetic;
 

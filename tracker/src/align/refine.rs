@@ -17,6 +17,7 @@ use super::query::QueryFrame;
 use super::query_mask::QueryMask;
 use super::reference::{PreparedReference, ReferenceRenderer, ReferenceView, RenderError};
 use super::report::{AlignReport, Termination};
+use super::roi::{self, Region};
 use crate::features::FeatureExtractor;
 
 /// Why a refinement could not run.
@@ -42,13 +43,14 @@ pub struct RefineReport {
     pub passes: Vec<AlignReport>,
     /// Seconds spent rendering references.
     pub render_seconds: f64,
-    /// Seconds spent compositing, extracting reference (and region-of-interest query) features, visibility:
-    /// `reference_features_seconds + query_features_seconds`.
+    /// Seconds spent compositing, extracting reference (and region-of-interest query) features, visibility (wall
+    /// time; the reference side and the query features run concurrently, so their times below overlap).
     pub prepare_seconds: f64,
-    /// Of `prepare_seconds`: the reference side (query mask, compositing, visibility, reference features).
+    /// The reference side of the preparation (compositing, visibility, reference features), its own wall time.
     #[serde(default)]
     pub reference_features_seconds: f64,
-    /// Of `prepare_seconds`: the query's region-of-interest features (0 when the frame brought its own).
+    /// The query's region-of-interest features (0 when the frame brought its own or a pass reused them), its own
+    /// wall time.
     #[serde(default)]
     pub query_features_seconds: f64,
     /// Seconds spent in the optimizer.
@@ -65,52 +67,75 @@ pub(crate) fn prepare_pass(
     query: &QueryFrame,
     cfg: &AlignConfig,
 ) -> (PreparedReference, Option<QueryFrame>) {
-    let (prep, roi_query, _) = prepare_pass_timed(view, points_obj, extractor, query, cfg);
-    (prep, roi_query)
+    let mut roi_query = None;
+    let (prep, _) = prepare_pass_timed(view, points_obj, extractor, query, cfg, &mut roi_query);
+    (prep, roi_query.map(|(_, q)| q))
 }
 
-/// [`prepare_pass`], also returning its wall time split as `[reference side, query features]`, seconds.
+/// [`prepare_pass`] with the region-of-interest query kept in `roi_query` (with the region it was extracted over)
+/// and reused from there when it covers what this pass needs ([`super::roi`]). The reference side and the query
+/// features run concurrently (rayon); returns `[reference side, query features, wall time of the whole]`, seconds
+/// (the first two overlap).
 fn prepare_pass_timed(
     mut view: ReferenceView,
     points_obj: &[Point3<f64>],
     extractor: &dyn FeatureExtractor,
     query: &QueryFrame,
     cfg: &AlignConfig,
-) -> (PreparedReference, Option<QueryFrame>, [f64; 2]) {
+    roi_query: &mut Option<(Region, QueryFrame)>,
+) -> (PreparedReference, [f64; 3]) {
     let t0 = Instant::now();
-    let [x0, y0] = view.crop_offset;
-    let roi = match (cfg.query_roi_margin, cfg.masks.query_mask_radius) {
-        (Some(m), _) => Some([
-            x0.saturating_sub(m),
-            y0.saturating_sub(m),
-            view.rgb.width as u32 + 2 * m,
-            view.rgb.height as u32 + 2 * m,
-        ]),
+    let (w, h) = (query.k.width, query.k.height);
+    let crop = [
+        view.crop_offset[0],
+        view.crop_offset[1],
+        view.rgb.width as u32,
+        view.rgb.height as u32,
+    ];
+    let snap = extractor.strides().into_iter().max().unwrap_or(1);
+    let (roi, want) = match (cfg.query_roi_margin, cfg.masks.query_mask_radius) {
+        (Some(m), _) => (
+            Some(roi::extracted(crop, m, cfg.query_roi_slack, snap, w, h)),
+            Some(roi::needed(crop, m, w, h)),
+        ),
         // a masked query is per object: extract it over the whole frame
-        (None, Some(_)) => Some([0, 0, query.k.width, query.k.height]),
-        (None, None) => None,
+        (None, Some(_)) => (Some([0, 0, w, h]), Some([0, 0, w, h])),
+        (None, None) => (None, None),
     };
-    let mask = cfg.masks.query_mask_radius.zip(roi).map(|(r, roi)| {
-        let [rx, ry, rw, rh] = roi;
-        let region = [
-            rx,
-            ry,
-            rw.min(query.k.width.saturating_sub(rx)),
-            rh.min(query.k.height.saturating_sub(ry)),
-        ];
-        QueryMask::from_opacity(&view, region, cfg.masks.min_opacity, r)
-    });
-    if cfg.composite_background {
-        view = view.composited_over(&query.rgb);
+    let mask = cfg
+        .masks
+        .query_mask_radius
+        .zip(roi)
+        .map(|(r, region)| QueryMask::from_opacity(&view, region, cfg.masks.min_opacity, r));
+    let reusable =
+        mask.is_none() && matches!((&*roi_query, want), (Some((have, _)), Some(want)) if roi::covers(*have, want));
+    // The reference side and the query's features are independent: extracted concurrently.
+    let ((prep, ref_s), fresh) = rayon::join(
+        || {
+            let t = Instant::now();
+            if cfg.composite_background {
+                view = view.composited_over(&query.rgb);
+            }
+            if let Some(m) = &mask {
+                m.apply(&mut view.rgb, view.crop_offset);
+            }
+            let prep = PreparedReference::new(&view, points_obj, extractor, &cfg.masks);
+            (prep, t.elapsed().as_secs_f64())
+        },
+        || {
+            let t = Instant::now();
+            let q = match reusable {
+                true => None,
+                false => Some(roi.map(|r| (r, query.with_roi_masked(extractor, r, mask.as_ref())))),
+            };
+            (q, t.elapsed().as_secs_f64())
+        },
+    );
+    let (fresh, query_s) = fresh;
+    if let Some(q) = fresh {
+        *roi_query = q;
     }
-    if let Some(m) = &mask {
-        m.apply(&mut view.rgb, view.crop_offset);
-    }
-    let prep = PreparedReference::new(&view, points_obj, extractor, &cfg.masks);
-    let t1 = Instant::now();
-    let roi_query = roi.map(|roi| query.with_roi_masked(extractor, roi, mask.as_ref()));
-    let t2 = Instant::now();
-    (prep, roi_query, [(t1 - t0).as_secs_f64(), (t2 - t1).as_secs_f64()])
+    (prep, [ref_s, query_s, t0.elapsed().as_secs_f64()])
 }
 
 /// Refines `init` against `query` for the object `renderer` draws, whose surface points are `points_obj`.
@@ -125,8 +150,9 @@ pub fn refine(
     let mut pose = *init;
     let mut passes = Vec::new();
     let (mut render_s, mut align_s) = (0.0, 0.0);
-    let (mut ref_s, mut query_s) = (0.0, 0.0);
+    let (mut ref_s, mut query_s, mut prep_s) = (0.0, 0.0, 0.0);
     let mut last_render: Option<Pose> = None;
+    let mut roi_query: Option<(Region, QueryFrame)> = None;
     for _ in 0..cfg.passes.max(1) {
         let t0 = Instant::now();
         let view = renderer.render(&query.k, &pose)?;
@@ -138,10 +164,11 @@ pub fn refine(
             break;
         }
         last_render = Some(view.t_cam_obj);
-        let (prep, roi_query, [r_s, q_s]) = prepare_pass_timed(view, points_obj, extractor, query, cfg);
+        let (prep, [r_s, q_s, p_s]) = prepare_pass_timed(view, points_obj, extractor, query, cfg, &mut roi_query);
         ref_s += r_s;
         query_s += q_s;
-        let q = roi_query.as_ref().unwrap_or(query);
+        prep_s += p_s;
+        let q = roi_query.as_ref().map_or(query, |(_, q)| q);
         let t2 = Instant::now();
         let rep = align(&prep, q, &pose, cfg)?;
         align_s += t2.elapsed().as_secs_f64();
@@ -153,7 +180,7 @@ pub fn refine(
         termination: passes.last().map_or(Termination::TooFewPoints, |p| p.termination),
         passes,
         render_seconds: render_s,
-        prepare_seconds: ref_s + query_s,
+        prepare_seconds: prep_s,
         reference_features_seconds: ref_s,
         query_features_seconds: query_s,
         align_seconds: align_s,
