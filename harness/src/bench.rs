@@ -84,6 +84,37 @@ pub struct BenchRow {
     pub add_below_15: f64,
     /// Oracle relocalisations.
     pub relocalizations: usize,
+    /// Jitter of the translation error, mm (RMS second difference over the runs no relocalisation breaks).
+    pub jitter_mm: f64,
+    /// Jitter of the rotation error, degrees.
+    pub jitter_deg: f64,
+}
+
+/// Jitter `(mm, degrees)` of a clip's scored frames, pooled over the segments no relocalisation breaks (a
+/// relocalised frame starts a new segment).
+fn clip_jitter(run: &[Scored]) -> (f64, f64) {
+    let mut segments: Vec<Vec<_>> = vec![Vec::new()];
+    for s in run {
+        if s.relocalized {
+            segments.push(Vec::new());
+        }
+        segments
+            .last_mut()
+            .expect("one segment")
+            .push(crate::metrics::error_vectors(&s.est, &s.gt));
+    }
+    let (mut st, mut sr, mut n) = (0.0, 0.0, 0usize);
+    for seg in segments.iter().filter(|s| s.len() >= 3) {
+        let (jt, jr) = crate::metrics::jitter(seg);
+        let k = (seg.len() - 2) as f64;
+        st += jt * jt * k;
+        sr += jr * jr * k;
+        n += seg.len() - 2;
+    }
+    match n {
+        0 => (0.0, 0.0),
+        _ => ((st / n as f64).sqrt(), (sr / n as f64).sqrt()),
+    }
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -152,7 +183,10 @@ pub fn summarize(job: &TrackJob, mode: Mode, cache: bool, diameter_m: f64, runs:
             s.add_m
         }
     };
+    let (jitter_mm, jitter_deg) = clip_jitter(first);
     BenchRow {
+        jitter_mm,
+        jitter_deg,
         object: job.object.clone(),
         video: job.video.clone(),
         mode: mode.as_str().into(),
@@ -278,7 +312,8 @@ pub fn report_md(rows: &[BenchRow], note: &str) -> String {
 pub fn row_line(r: &BenchRow) -> String {
     format!(
         "bench-track {} {} {} cache {}: {:.1} fps (runs {:?}), median ms render {:.1} ref {:.1} query {:.1} LM {:.1} \
-         other {:.1} total {:.1}; hit {:.2}; it {:.0}; ADD med {:.2} mm, <5% {:.2}, <15% {:.2}, reloc {}",
+         other {:.1} total {:.1}; hit {:.2}; it {:.0}; ADD med {:.2} mm, <5% {:.2}, <15% {:.2}, reloc {}, \
+         jitter {:.3} mm {:.3} deg",
         r.object,
         r.video,
         r.mode,
@@ -296,7 +331,9 @@ pub fn row_line(r: &BenchRow) -> String {
         r.median_add_mm,
         r.add_below_5,
         r.add_below_15,
-        r.relocalizations
+        r.relocalizations,
+        r.jitter_mm,
+        r.jitter_deg
     )
 }
 

@@ -112,35 +112,41 @@ pub struct PreparedReference {
 /// map count as outside.
 pub fn distance_to_outside(inside: &[bool], w: usize, h: usize) -> Vec<f32> {
     let big = f32::MAX / 4.0;
-    let mut d: Vec<f32> = inside.iter().map(|&i| if i { big } else { 0.0 }).collect();
-    let at = |d: &Vec<f32>, x: isize, y: isize| -> f32 {
-        if x < 0 || y < 0 || x >= w as isize || y >= h as isize {
-            0.0
-        } else {
-            d[y as usize * w + x as usize]
+    // A one-pixel frame of "outside" around the map, so that the two sweeps need no bounds tests.
+    let pw = w + 2;
+    let mut d = vec![0.0f32; pw * (h + 2)];
+    for y in 0..h {
+        for x in 0..w {
+            if inside[y * w + x] {
+                d[(y + 1) * pw + x + 1] = big;
+            }
         }
-    };
-    for y in 0..h as isize {
-        for x in 0..w as isize {
-            let i = y as usize * w + x as usize;
-            let m = (at(&d, x - 1, y) + 3.0)
-                .min(at(&d, x, y - 1) + 3.0)
-                .min(at(&d, x - 1, y - 1) + 4.0)
-                .min(at(&d, x + 1, y - 1) + 4.0);
+    }
+    for y in 1..=h {
+        for x in 1..=w {
+            let i = y * pw + x;
+            let m = (d[i - 1] + 3.0)
+                .min(d[i - pw] + 3.0)
+                .min(d[i - pw - 1] + 4.0)
+                .min(d[i - pw + 1] + 4.0);
             d[i] = d[i].min(m);
         }
     }
-    for y in (0..h as isize).rev() {
-        for x in (0..w as isize).rev() {
-            let i = y as usize * w + x as usize;
-            let m = (at(&d, x + 1, y) + 3.0)
-                .min(at(&d, x, y + 1) + 3.0)
-                .min(at(&d, x + 1, y + 1) + 4.0)
-                .min(at(&d, x - 1, y + 1) + 4.0);
+    for y in (1..=h).rev() {
+        for x in (1..=w).rev() {
+            let i = y * pw + x;
+            let m = (d[i + 1] + 3.0)
+                .min(d[i + pw] + 3.0)
+                .min(d[i + pw + 1] + 4.0)
+                .min(d[i + pw - 1] + 4.0);
             d[i] = d[i].min(m);
         }
     }
-    d.into_iter().map(|v| v / 3.0).collect()
+    let mut out = Vec::with_capacity(w * h);
+    for y in 1..=h {
+        out.extend(d[y * pw + 1..y * pw + 1 + w].iter().map(|v| v / 3.0));
+    }
+    out
 }
 
 impl PreparedReference {
@@ -240,4 +246,27 @@ pub fn points_from_view(view: &ReferenceView, step: usize, min_opacity: f64) -> 
         }
     }
     pts
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn distance_to_outside_counts_steps_to_the_nearest_outside_pixel() {
+        // All inside: the map's surroundings are the outside.
+        let (w, h) = (9, 7);
+        let d = distance_to_outside(&vec![true; w * h], w, h);
+        assert_eq!(d[0], 1.0);
+        assert_eq!(d[3 * w + 4], 4.0, "centre row 3: four steps to the row above the map");
+        // One outside pixel in the middle of a large inside region: axis neighbours 1, diagonal 4/3.
+        let (w, h) = (21, 21);
+        let mut inside = vec![true; w * h];
+        inside[10 * w + 10] = false;
+        let d = distance_to_outside(&inside, w, h);
+        assert_eq!(d[10 * w + 10], 0.0);
+        assert_eq!(d[10 * w + 11], 1.0);
+        assert!((d[11 * w + 11] - 4.0 / 3.0).abs() < 1e-6);
+        assert_eq!(d[10 * w + 13], 3.0);
+    }
 }

@@ -11,6 +11,7 @@
 
 use super::{ops, FeatureExtractor, FeatureLevel, FeaturePyramid};
 use crate::lie::ChannelMap;
+use rayon::prelude::*;
 
 /// Parameters of [`GradientExtractor`]. Lengths are in pixels *of the level*, intensities in [0, 1] units.
 #[derive(Debug, Clone, PartialEq)]
@@ -56,6 +57,23 @@ impl GradientExtractor {
         &self.cfg
     }
 
+    /// The normalised plane `n` of one colour plane (steps 1–2 of the module doc).
+    fn normalised(&self, plane: &[f32], w: usize, h: usize) -> Vec<f32> {
+        let eps2 = self.cfg.contrast_floor * self.cfg.contrast_floor;
+        let i1 = ops::blur(plane, w, h, self.cfg.sigma_pre);
+        let mu = ops::blur(&i1, w, h, self.cfg.sigma_window);
+        let sq: Vec<f32> = i1.iter().map(|v| v * v).collect();
+        let mu2 = ops::blur(&sq, w, h, self.cfg.sigma_window);
+        i1.iter()
+            .zip(mu.iter().zip(&mu2))
+            .map(|(&i, (&m, &m2))| {
+                let var = (m2 - m * m).max(0.0);
+                (i - m) / (var + eps2).sqrt()
+            })
+            .collect()
+    }
+
+    /// One level's feature map from the block-averaged image (colour planes in parallel).
     fn level(&self, img: &ChannelMap) -> ChannelMap {
         let (w, h) = (img.width, img.height);
         let planes: Vec<Vec<f32>> = if self.cfg.color {
@@ -67,30 +85,31 @@ impl GradientExtractor {
             }
             vec![g]
         };
-        let nc = planes.len() * 3;
+        let np = planes.len();
+        let nc = np * 3;
+        // Small maps are not worth a task each.
+        let normalised: Vec<Vec<f32>> = if w * h >= 4096 {
+            planes.par_iter().map(|p| self.normalised(p, w, h)).collect()
+        } else {
+            planes.iter().map(|p| self.normalised(p, w, h)).collect()
+        };
         let mut out = ChannelMap::zeros(w, h, nc);
-        let eps2 = self.cfg.contrast_floor * self.cfg.contrast_floor;
-        for (pi, plane) in planes.iter().enumerate() {
-            let i1 = ops::blur(plane, w, h, self.cfg.sigma_pre);
-            let mu = ops::blur(&i1, w, h, self.cfg.sigma_window);
-            let sq: Vec<f32> = i1.iter().map(|v| v * v).collect();
-            let mu2 = ops::blur(&sq, w, h, self.cfg.sigma_window);
-            let n: Vec<f32> = (0..w * h)
-                .map(|i| {
-                    let var = (mu2[i] - mu[i] * mu[i]).max(0.0);
-                    (i1[i] - mu[i]) / (var + eps2).sqrt()
-                })
-                .collect();
+        for (pi, n) in normalised.iter().enumerate() {
             for y in 0..h {
                 let (ym, yp) = (y.saturating_sub(1), (y + 1).min(h - 1));
+                let dy = (yp - ym).max(1) as f32;
+                let (row, up, down) = (
+                    &n[y * w..(y + 1) * w],
+                    &n[ym * w..(ym + 1) * w],
+                    &n[yp * w..(yp + 1) * w],
+                );
+                let dst = &mut out.data[y * w * nc..(y + 1) * w * nc];
                 for x in 0..w {
                     let (xm, xp) = (x.saturating_sub(1), (x + 1).min(w - 1));
-                    let gx = (n[y * w + xp] - n[y * w + xm]) / (xp - xm).max(1) as f32;
-                    let gy = (n[yp * w + x] - n[ym * w + x]) / (yp - ym).max(1) as f32;
-                    let o = out.pixel_mut(x, y);
-                    o[pi] = n[y * w + x];
-                    o[planes.len() + 2 * pi] = gx;
-                    o[planes.len() + 2 * pi + 1] = gy;
+                    let o = &mut dst[x * nc..(x + 1) * nc];
+                    o[pi] = row[x];
+                    o[np + 2 * pi] = (row[xp] - row[xm]) / (xp - xm).max(1) as f32;
+                    o[np + 2 * pi + 1] = (down[x] - up[x]) / dy;
                 }
             }
         }
@@ -120,7 +139,11 @@ impl FeatureExtractor for GradientExtractor {
             .iter()
             .map(|&s| FeatureLevel {
                 stride: s,
-                map: self.level(&ops::downsample(rgb, s)),
+                // stride 1 reads the input itself (no copy)
+                map: match s {
+                    0 | 1 => self.level(rgb),
+                    _ => self.level(&ops::downsample(rgb, s)),
+                },
             })
             .collect();
         FeaturePyramid { levels }

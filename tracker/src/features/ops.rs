@@ -33,7 +33,7 @@ pub fn downsample(map: &ChannelMap, stride: u32) -> ChannelMap {
 
 /// Channel `ch` of a map as a plane.
 pub fn channel(map: &ChannelMap, ch: usize) -> Vec<f32> {
-    map.data.iter().skip(ch).step_by(map.channels).copied().collect()
+    map.data.chunks_exact(map.channels).map(|px| px[ch]).collect()
 }
 
 /// A normalised Gaussian kernel of standard deviation `sigma` (pixels), radius ⌈3σ⌉.
@@ -48,12 +48,65 @@ pub fn gaussian_kernel(sigma: f32) -> Vec<f32> {
 
 /// Separable Gaussian blur of a plane (replicated borders); `sigma ≤ 0` returns a copy.
 ///
-/// Both passes run straight multiply–add loops over contiguous memory (each row is copied once into a padded
-/// buffer), so the compiler can vectorise them; no per-tap bounds clamping.
+/// Both passes sum the taps in kernel order over blocks of 16 output pixels held in registers (each row is copied
+/// once into a padded buffer), so the compiler vectorises them with one load per tap and no per-tap bounds
+/// clamping. On x86-64 CPUs with AVX2 the same code runs compiled for AVX2 (chosen at run time): separate multiplies
+/// and adds in the same order, so the result is bit-identical to the portable build (no fused multiply–add; a test
+/// checks it), and to a plain tap-by-tap loop.
 pub fn blur(plane: &[f32], w: usize, h: usize, sigma: f32) -> Vec<f32> {
     if sigma <= 0.0 || w == 0 || h == 0 {
         return plane.to_vec();
     }
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        return unsafe { blur_avx2(plane, w, h, sigma) };
+    }
+    blur_body(plane, w, h, sigma)
+}
+
+/// [`blur_body`] compiled for AVX2.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn blur_avx2(plane: &[f32], w: usize, h: usize, sigma: f32) -> Vec<f32> {
+    blur_body(plane, w, h, sigma)
+}
+
+/// Output pixels per block of the blur: a block's sums stay in registers across all taps.
+const BLOCK: usize = 16;
+
+/// `Σ_i k_i · src(i)[x]` for the `x` of `dst`, the taps summed in kernel order from 0 (as a plain loop would), in
+/// blocks of [`BLOCK`] pixels; `src(i)` is the slice tap `i` reads, at least as long as `dst`.
+#[inline(always)]
+fn taps<'a>(dst: &mut [f32], k: &[f32], src: impl Fn(usize) -> &'a [f32]) {
+    let w = dst.len();
+    let mut x = 0;
+    while x + BLOCK <= w {
+        let mut acc = [0.0f32; BLOCK];
+        for (i, kv) in k.iter().enumerate() {
+            let s: &[f32; BLOCK] = src(i)[x..x + BLOCK].try_into().expect("a block");
+            for (a, v) in acc.iter_mut().zip(s) {
+                *a += kv * v;
+            }
+        }
+        dst[x..x + BLOCK].copy_from_slice(&acc);
+        x += BLOCK;
+    }
+    for (xx, d) in dst.iter_mut().enumerate().skip(x) {
+        let mut a = 0.0f32;
+        for (i, kv) in k.iter().enumerate() {
+            a += kv * src(i)[xx];
+        }
+        *d = a;
+    }
+}
+
+/// The blur proper (`sigma > 0`, non-empty plane); inlined into each of its compiled variants.
+#[inline(always)]
+fn blur_body(plane: &[f32], w: usize, h: usize, sigma: f32) -> Vec<f32> {
     let k = gaussian_kernel(sigma);
     let r = k.len() / 2;
     // Horizontal pass through a padded row.
@@ -64,23 +117,15 @@ pub fn blur(plane: &[f32], w: usize, h: usize, sigma: f32) -> Vec<f32> {
         padded[..r].fill(row[0]);
         padded[r..r + w].copy_from_slice(row);
         padded[r + w..].fill(row[w - 1]);
-        let dst = &mut tmp[y * w..(y + 1) * w];
-        for (i, kv) in k.iter().enumerate() {
-            for (d, s) in dst.iter_mut().zip(&padded[i..i + w]) {
-                *d += kv * s;
-            }
-        }
+        taps(&mut tmp[y * w..(y + 1) * w], &k, |i| &padded[i..i + w]);
     }
     // Vertical pass: whole rows at a time, rows clamped at the borders.
     let mut out = vec![0.0f32; w * h];
+    let rows: Vec<usize> = (0..h + 2 * r).map(|j| j.saturating_sub(r).min(h - 1)).collect();
     for y in 0..h {
-        let dst = &mut out[y * w..(y + 1) * w];
-        for (i, kv) in k.iter().enumerate() {
-            let yy = (y + i).saturating_sub(r).min(h - 1);
-            for (d, s) in dst.iter_mut().zip(&tmp[yy * w..(yy + 1) * w]) {
-                *d += kv * s;
-            }
-        }
+        let src = &rows[y..y + 2 * r + 1];
+        let tmp = &tmp;
+        taps(&mut out[y * w..(y + 1) * w], &k, |i| &tmp[src[i] * w..(src[i] + 1) * w]);
     }
     out
 }
@@ -118,6 +163,73 @@ mod tests {
         let b = blur(&d, 31, 31, 1.5);
         let s: f32 = b.iter().sum();
         assert!((s - 1.0).abs() < 1e-5 && b[15 * 31 + 15] < 0.1);
+    }
+
+    #[test]
+    fn blur_matches_a_direct_convolution_with_clamped_borders() {
+        let (w, h) = (23, 17);
+        let p: Vec<f32> = (0..w * h).map(|i| ((i * 31) % 97) as f32 / 97.0).collect();
+        for sigma in [0.8f32, 3.0] {
+            let k = gaussian_kernel(sigma);
+            let r = (k.len() / 2) as isize;
+            let at =
+                |x: isize, y: isize| p[y.clamp(0, h as isize - 1) as usize * w + x.clamp(0, w as isize - 1) as usize];
+            let b = blur(&p, w, h, sigma);
+            for y in 0..h as isize {
+                for x in 0..w as isize {
+                    let mut v = 0.0f64;
+                    for (j, kj) in k.iter().enumerate() {
+                        for (i, ki) in k.iter().enumerate() {
+                            v += (*kj as f64) * (*ki as f64) * at(x + i as isize - r, y + j as isize - r) as f64;
+                        }
+                    }
+                    let got = b[y as usize * w + x as usize] as f64;
+                    assert!((got - v).abs() < 1e-5, "sigma {sigma} at ({x}, {y}): {got} vs {v}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn blocked_blur_is_bit_identical_to_a_tap_by_tap_loop() {
+        // The loop the blocked passes replaced: per tap, every pixel of the row, clamped rows vertically.
+        let naive = |p: &[f32], w: usize, h: usize, sigma: f32| {
+            let k = gaussian_kernel(sigma);
+            let r = k.len() as isize / 2;
+            let cl = |v: isize, n: usize| v.clamp(0, n as isize - 1) as usize;
+            let mut tmp = vec![0.0f32; w * h];
+            for (i, kv) in k.iter().enumerate() {
+                for y in 0..h {
+                    for x in 0..w {
+                        tmp[y * w + x] += kv * p[y * w + cl(x as isize + i as isize - r, w)];
+                    }
+                }
+            }
+            let mut out = vec![0.0f32; w * h];
+            for (i, kv) in k.iter().enumerate() {
+                for y in 0..h {
+                    for x in 0..w {
+                        out[y * w + x] += kv * tmp[cl(y as isize + i as isize - r, h) * w + x];
+                    }
+                }
+            }
+            out
+        };
+        for (w, h) in [(53, 37), (16, 3), (7, 40)] {
+            let p: Vec<f32> = (0..w * h).map(|i| ((i * 7919) % 1013) as f32 / 1013.0).collect();
+            for sigma in [1.0f32, 3.0] {
+                assert_eq!(blur(&p, w, h, sigma), naive(&p, w, h, sigma), "{w}x{h} sigma {sigma}");
+            }
+        }
+    }
+
+    #[test]
+    fn dispatched_blur_is_bit_identical_to_the_portable_one() {
+        let (w, h) = (53, 37);
+        let p: Vec<f32> = (0..w * h).map(|i| ((i * 7919) % 1013) as f32 / 1013.0).collect();
+        for sigma in [0.7f32, 1.0, 3.0] {
+            assert_eq!(blur(&p, w, h, sigma), blur_body(&p, w, h, sigma), "sigma {sigma}");
+        }
     }
 
     #[test]
