@@ -362,7 +362,7 @@ impl PixTrack {
         };
         let (renderer, cached): (Arc<dyn ReferenceRenderer>, _) = match &cfg.cache {
             Some(c) => {
-                let cr = Arc::new(CachedRenderer::new(template, c.clone()));
+                let cr = Arc::new(CachedRenderer::new(template, c.for_depth(mode == Mode::Rgbd)));
                 (cr.clone() as Arc<dyn ReferenceRenderer>, Some(cr))
             }
             None => (Arc::new(template) as Arc<dyn ReferenceRenderer>, None),

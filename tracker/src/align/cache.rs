@@ -8,10 +8,24 @@
 //!   a reference at `T_r`, which [`super::PreparedReference`] handles (visibility and features use the view's pose).
 //! - Bounded: at most `capacity` views, least recently used evicted first. Thresholds 0 never hit (the original's
 //!   bug was exactly that: threshold 0 and unbounded growth).
-//! - Defaults (2 mm, 0.5°, 8 views) come from `convergence_tests::single_pass_precision_vs_reference_offset`: one
-//!   render–align pass (what a hit amounts to) from a reference rendered off the truth by 1 mm/0.25°, 2 mm/0.5°,
-//!   5 mm/1°, 10 mm/3° reached RGB 2 mm/0.2° in 100/100/90/85 % and RGB-D 1 mm/0.1° in 100/100/100/100 % of 20
-//!   trials (synthetic box scene, 2026-12-14). 2 mm/0.5° is the largest offset measured without loss in RGB.
+//! - Thresholds depend on the mode ([`CacheConfig::for_depth`]): RGB 2 mm / 0.5°, RGB-D 6 mm / 1.5°; 8 views.
+//!   Synthetic measurement, `convergence_tests::single_pass_precision_vs_reference_offset`: one render–align pass
+//!   (what a hit amounts to) from a reference rendered off the truth by 1 mm/0.25°, 2 mm/0.5°, 5 mm/1°, 6 mm/1.5°,
+//!   10 mm/3° reached RGB 2 mm/0.2° in 100/100/90/90/85 % and RGB-D 1 mm/0.1° in 100/100/100/95/100 % of 20 trials
+//!   (box scene, 2026-12-14); the test asserts ≥ 95 % at both defaults. Twin measurement (2026-12-14, `pixtrack
+//!   bench-track --cache on --cache-config '{"max_translation": …, "max_rotation": …}'`, oracle protocol), hit
+//!   rate and accuracy against the threshold, five clips (cracker 0050, sugar 0049, mustard 0050, bleach 0051,
+//!   drill 0050) frames 1–100, and mustard 0050, drill 0050, sugar 0051 frames 1–600:
+//!
+//!   | threshold | RGB hit rate | RGB-D hit rate | accuracy against 2 mm / 0.5° |
+//!   |---|---|---|---|
+//!   | 2 mm / 0.5° | 0.55–0.70 | 0.48–0.70 | — |
+//!   | 4 mm / 1.0° | 0.78–0.85 | 0.79–0.85 | no loss (RGB: mustard 600 frames 2 relocalisations instead of 3; cracker and bleach 0050/0051 600 frames also checked) |
+//!   | 6 mm / 1.5° | 0.86–0.91 | 0.87–0.91 | RGB-D no loss; RGB mustard 600 frames 17 relocalisations instead of 3, ADD < 15 % 0.97 instead of 0.99 |
+//!   | 10 mm / 2.0° | 0.91–0.95 | 0.91–0.95 | RGB-D no loss (median ADD within 0.01 mm, jitter within 0.02 mm / 0.05°); RGB mustard 8 relocalisations |
+//!
+//!   Every row: `results/cache_thresholds.md`. RGB-D takes 6 mm / 1.5° (no loss on the twins up to 10 mm / 2°, and ≥ 95 % in the synthetic test); RGB keeps
+//!   2 mm / 0.5°: 4 mm / 1° lost nothing on the twins but fails the synthetic single-pass criterion (90 %).
 //! - [`CachedRenderer`] wraps any [`ReferenceRenderer`] and is itself one, so the cache plugs in without changing
 //!   the tracker loop; hits, misses and the hit rate are in [`CacheStats`].
 
@@ -32,6 +46,11 @@ pub struct CacheConfig {
     pub max_translation: f64,
     /// … and within this geodesic rotation, radians.
     pub max_rotation: f64,
+    /// `max_translation` for frames with sensor depth (RGB-D), metres: the depth term pins the pose from a
+    /// reference farther away (see the measurement in the module doc).
+    pub depth_max_translation: f64,
+    /// `max_rotation` for frames with sensor depth (RGB-D), radians.
+    pub depth_max_rotation: f64,
     /// Most views kept (LRU).
     pub capacity: usize,
 }
@@ -41,8 +60,22 @@ impl Default for CacheConfig {
         CacheConfig {
             max_translation: 0.002,
             max_rotation: 0.5f64.to_radians(),
+            depth_max_translation: 0.006,
+            depth_max_rotation: 1.5f64.to_radians(),
             capacity: 8,
         }
+    }
+}
+
+impl CacheConfig {
+    /// The configuration a tracker uses: with `depth` (RGB-D frames) the `depth_*` thresholds replace `max_*`.
+    pub fn for_depth(&self, depth: bool) -> CacheConfig {
+        let mut c = self.clone();
+        if depth {
+            c.max_translation = self.depth_max_translation;
+            c.max_rotation = self.depth_max_rotation;
+        }
+        c
     }
 }
 
@@ -211,6 +244,7 @@ mod tests {
                 max_translation: 0.002,
                 max_rotation: 1f64.to_radians(),
                 capacity: 2,
+                ..Default::default()
             },
         );
         let a = r.render(&k(), &pose(0.0, 0.0)).unwrap();
@@ -227,12 +261,34 @@ mod tests {
     }
 
     #[test]
+    fn depth_thresholds_replace_the_colour_ones_for_rgbd() {
+        let c = CacheConfig::default();
+        let (rgb, rgbd) = (c.for_depth(false), c.for_depth(true));
+        assert_eq!(
+            (rgb.max_translation, rgb.max_rotation),
+            (c.max_translation, c.max_rotation)
+        );
+        assert_eq!(
+            (rgbd.max_translation, rgbd.max_rotation),
+            (c.depth_max_translation, c.depth_max_rotation)
+        );
+        // A request 4 mm from the stored view: a miss in RGB, a hit in RGB-D.
+        let scene = SyntheticScene::new(Vector3::new(0.03, 0.02, 0.02), 1);
+        for (cfg, hit) in [(rgb, false), (rgbd, true)] {
+            let mut cache = ReferenceCache::new(cfg);
+            cache.insert(Arc::new(scene.reference(&k(), &pose(0.0, 0.0), 2)));
+            assert_eq!(cache.lookup(&k(), &pose(0.004, 0.0)).is_some(), hit);
+        }
+    }
+
+    #[test]
     fn zero_thresholds_never_hit_and_capacity_bounds_growth() {
         let scene = SyntheticScene::new(Vector3::new(0.03, 0.02, 0.02), 1);
         let mut cache = ReferenceCache::new(CacheConfig {
             max_translation: 0.0,
             max_rotation: 0.0,
             capacity: 3,
+            ..Default::default()
         });
         for i in 0..10 {
             let p = pose(i as f64 * 1e-4, 0.0);

@@ -16,7 +16,10 @@ pub struct LmConfig {
     pub lambda_max: f64,
     /// Iteration cap per level, coarse to fine; the last entry is reused for further levels.
     pub max_iterations: Vec<usize>,
-    /// Stop when an accepted step moves less than this, metres (translation part of ξ).
+    /// Stop when an accepted step moves less than this, metres (translation part of ξ). 10 µm (and 1e-5 rad)
+    /// instead of 1 µm / 1e-6 rad: measured on the twins (mustard 0050, drill 0050, frames 1–100, RGB and RGB-D,
+    /// 2026-12-14) 15–25 % fewer LM iterations with median ADD within 0.01 mm and jitter within 0.01 mm / 0.01°;
+    /// 3e-5 began to add rotation jitter (mustard RGB-D 0.91° → 1.12°).
     pub step_tol_translation: f64,
     /// Stop when an accepted step rotates less than this, radians (and the translation test holds).
     pub step_tol_rotation: f64,
@@ -34,8 +37,8 @@ impl Default for LmConfig {
             lambda_min: 1e-6,
             lambda_max: 1e4,
             max_iterations: vec![30, 30, 30],
-            step_tol_translation: 1e-6,
-            step_tol_rotation: 1e-6,
+            step_tol_translation: 1e-5,
+            step_tol_rotation: 1e-5,
             gradient_tol: 1e-10,
             min_points: 12,
         }

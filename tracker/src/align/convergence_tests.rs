@@ -369,10 +369,12 @@ fn single_pass_precision_vs_reference_offset() {
     cfg.passes = 1;
     let cache = super::CacheConfig::default();
     let mut at_default = (0.0, 0.0);
+    let mut at_depth_default = 0.0;
     for (dt, dr_deg) in [
         (0.001, 0.25),
         (cache.max_translation, cache.max_rotation.to_degrees()),
         (0.005, 1.0),
+        (cache.depth_max_translation, cache.depth_max_rotation.to_degrees()),
         (0.01, 3.0),
     ] {
         let mut rates = [0.0; 2];
@@ -401,10 +403,17 @@ fn single_pass_precision_vs_reference_offset() {
         if dt == cache.max_translation {
             at_default = (rates[0], rates[1]);
         }
+        if dt == cache.depth_max_translation {
+            at_depth_default = rates[1];
+        }
     }
     assert!(
         at_default.0 >= 0.95 && at_default.1 >= 0.95,
         "at the default cache thresholds: {at_default:?}"
+    );
+    assert!(
+        at_depth_default >= 0.95,
+        "RGB-D at the default depth thresholds: {at_depth_default}"
     );
 }
 
