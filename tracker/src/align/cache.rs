@@ -24,8 +24,9 @@
 //!   | 6 mm / 1.5° | 0.86–0.91 | 0.87–0.91 | RGB-D no loss; RGB mustard 600 frames 17 relocalisations instead of 3, ADD < 15 % 0.97 instead of 0.99 |
 //!   | 10 mm / 2.0° | 0.91–0.95 | 0.91–0.95 | RGB-D no loss (median ADD within 0.01 mm, jitter within 0.02 mm / 0.05°); RGB mustard 8 relocalisations |
 //!
-//!   Every row: `results/cache_thresholds.md`. RGB-D takes 6 mm / 1.5° (no loss on the twins up to 10 mm / 2°, and ≥ 95 % in the synthetic test); RGB keeps
-//!   2 mm / 0.5°: 4 mm / 1° lost nothing on the twins but fails the synthetic single-pass criterion (90 %).
+//!   Every row: `results/cache_thresholds.md`. RGB-D takes 6 mm / 1.5° (no loss on the twins up to 10 mm / 2°, and
+//!   ≥ 95 % in the synthetic test); RGB keeps 2 mm / 0.5°: 4 mm / 1° lost nothing on the twins but fails the
+//!   synthetic single-pass criterion (90 %).
 //! - [`CachedRenderer`] wraps any [`ReferenceRenderer`] and is itself one, so the cache plugs in without changing
 //!   the tracker loop; hits, misses and the hit rate are in [`CacheStats`].
 
