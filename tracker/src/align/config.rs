@@ -161,6 +161,9 @@ pub struct AlignConfig {
     /// Extra pixels on each side of the extracted query region beyond `query_roi_margin`, so that the next pass of
     /// the same frame, whose reference crop moved by a few pixels, can reuse the features ([`super::roi`]).
     pub query_roi_slack: u32,
+    /// Give each pyramid level its own query region, the margin scaled by its stride ([`super::roi`]): the fine
+    /// levels, which cost the most, then cover much less than the coarse level's context.
+    pub query_roi_per_level: bool,
 }
 
 impl Default for AlignConfig {
@@ -175,6 +178,7 @@ impl Default for AlignConfig {
             composite_background: true,
             query_roi_margin: Some(48),
             query_roi_slack: 8,
+            query_roi_per_level: true,
         }
     }
 }

@@ -13,7 +13,7 @@ use geometry::Intrinsics;
 
 use super::query_mask::QueryMask;
 use crate::features::{FeatureExtractor, FeaturePyramid};
-use crate::lie::camera::crop_intrinsics;
+use crate::lie::camera::{crop_intrinsics, scale_intrinsics};
 use crate::lie::ChannelMap;
 
 /// A frame prepared for alignment.
@@ -28,6 +28,9 @@ pub struct QueryFrame {
     pub features: FeaturePyramid,
     /// Full-image pixel of the feature region's top-left pixel (`[0, 0]` for full-frame features).
     pub feature_origin: [u32; 2],
+    /// Per level, the full-image pixel of that level's region's top-left pixel, where the levels cover different
+    /// regions ([`QueryFrame::with_level_rois`]); empty: every level starts at `feature_origin`.
+    pub level_origins: Vec<[u32; 2]>,
     /// Sensor z-depth, metres, 1 channel, full image; 0 = no measurement.
     pub depth: Option<Arc<ChannelMap>>,
     /// Seconds spent extracting the features.
@@ -44,6 +47,7 @@ impl QueryFrame {
             rgb: Arc::new(rgb.clone()),
             features,
             feature_origin: [0, 0],
+            level_origins: Vec::new(),
             depth: depth.map(Arc::new),
             extract_seconds: t0.elapsed().as_secs_f64(),
         }
@@ -57,6 +61,7 @@ impl QueryFrame {
             rgb: Arc::new(rgb),
             features: FeaturePyramid::default(),
             feature_origin: [0, 0],
+            level_origins: Vec::new(),
             depth: depth.map(Arc::new),
             extract_seconds: 0.0,
         }
@@ -70,6 +75,49 @@ impl QueryFrame {
     /// [`QueryFrame::with_roi`], the crop's pixels outside `mask` set to 0 before the features are extracted.
     pub fn with_roi_masked(&self, extractor: &dyn FeatureExtractor, roi: [u32; 4], mask: Option<&QueryMask>) -> Self {
         let t0 = Instant::now();
+        let ([x0, y0], mut crop) = self.crop_rgb(roi);
+        if let Some(m) = mask {
+            m.apply(&mut crop, [x0, y0]);
+        }
+        let features = extractor.extract(&crop);
+        QueryFrame {
+            k: self.k,
+            rgb: self.rgb.clone(),
+            features,
+            feature_origin: [x0, y0],
+            level_origins: Vec::new(),
+            depth: self.depth.clone(),
+            extract_seconds: t0.elapsed().as_secs_f64(),
+        }
+    }
+
+    /// The same frame with each level `l` of the extractor's pyramid extracted over its own region `rois[l]`
+    /// (`[x0, y0, width, height]`, clamped to the image): finer levels need less context around the object than
+    /// coarse ones. `rois` has one region per level, coarse to fine.
+    pub fn with_level_rois(&self, extractor: &dyn FeatureExtractor, rois: &[[u32; 4]]) -> Self {
+        let t0 = Instant::now();
+        let mut levels = Vec::new();
+        let mut origins = Vec::new();
+        for (&stride, &roi) in extractor.strides().iter().zip(rois) {
+            let ([x0, y0], crop) = self.crop_rgb(roi);
+            if let Some(level) = extractor.extract_level(&crop, stride) {
+                levels.push(level);
+                origins.push([x0, y0]);
+            }
+        }
+        QueryFrame {
+            k: self.k,
+            rgb: self.rgb.clone(),
+            features: FeaturePyramid { levels },
+            feature_origin: origins.last().copied().unwrap_or([0, 0]),
+            level_origins: origins,
+            depth: self.depth.clone(),
+            extract_seconds: t0.elapsed().as_secs_f64(),
+        }
+    }
+
+    /// The colour of the region `[x0, y0, width, height]` clamped to the image (at least 2 × 2), with its origin.
+    fn crop_rgb(&self, roi: [u32; 4]) -> ([u32; 2], ChannelMap) {
         let [x0, y0, w, h] = roi;
         let x0 = x0.min(self.rgb.width.saturating_sub(2) as u32) as usize;
         let y0 = y0.min(self.rgb.height.saturating_sub(2) as u32) as usize;
@@ -81,18 +129,21 @@ impl QueryFrame {
             let src = ((y0 + y) * self.rgb.width + x0) * c;
             crop.data[y * w * c..(y + 1) * w * c].copy_from_slice(&self.rgb.data[src..src + w * c]);
         }
-        if let Some(m) = mask {
-            m.apply(&mut crop, [x0 as u32, y0 as u32]);
-        }
-        let features = extractor.extract(&crop);
-        QueryFrame {
-            k: self.k,
-            rgb: self.rgb.clone(),
-            features,
-            feature_origin: [x0 as u32, y0 as u32],
-            depth: self.depth.clone(),
-            extract_seconds: t0.elapsed().as_secs_f64(),
-        }
+        ([x0 as u32, y0 as u32], crop)
+    }
+
+    /// The camera of pyramid level `level` (its stride, its region's origin): what its feature map is sampled with.
+    pub fn level_k(&self, level: usize) -> Intrinsics {
+        let l = &self.features.levels[level];
+        let [x0, y0] = self.level_origins.get(level).copied().unwrap_or(self.feature_origin);
+        let full = crop_intrinsics(
+            &self.k,
+            x0,
+            y0,
+            l.map.width as u32 * l.stride,
+            l.map.height as u32 * l.stride,
+        );
+        scale_intrinsics(&full, l.stride)
     }
 
     /// The camera of the feature region at full resolution (principal point shifted by `feature_origin`).
@@ -101,5 +152,52 @@ impl QueryFrame {
             (l.map.width as u32 * l.stride, l.map.height as u32 * l.stride)
         });
         crop_intrinsics(&self.k, self.feature_origin[0], self.feature_origin[1], w, h)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::features::GradientExtractor;
+
+    #[test]
+    fn per_level_regions_sample_like_full_frame_features_away_from_their_borders() {
+        let (w, h) = (160usize, 120usize);
+        let mut rgb = ChannelMap::zeros(w, h, 3);
+        for y in 0..h {
+            for x in 0..w {
+                let p = rgb.pixel_mut(x, y);
+                p[0] = (0.5 + 0.3 * (x as f32 * 0.21).sin() * (y as f32 * 0.13).cos()).clamp(0.0, 1.0);
+                p[1] = (0.4 + 0.2 * ((x + 2 * y) as f32 * 0.09).sin()).clamp(0.0, 1.0);
+                p[2] = 0.3 + 0.001 * x as f32;
+            }
+        }
+        let k = Intrinsics {
+            fx: 300.0,
+            fy: 310.0,
+            cx: 79.3,
+            cy: 61.1,
+            width: w as u32,
+            height: h as u32,
+        };
+        let ext = GradientExtractor::default();
+        let full = QueryFrame::new(&rgb, None, k, &ext);
+        // Regions snapped to each level's stride, shrinking with it (coarse to fine), all around (80, 60).
+        let rois = [[16, 0, 128, 120], [40, 20, 80, 80], [57, 37, 46, 46]];
+        let q = QueryFrame::without_features(rgb.clone(), None, k).with_level_rois(&ext, &rois);
+        assert_eq!(q.level_origins, vec![[16, 0], [40, 20], [57, 37]]);
+        let (mut a, mut b) = (vec![0.0; 9], vec![0.0; 9]);
+        for l in 0..3 {
+            let (kf, kq) = (full.level_k(l), q.level_k(l));
+            let s = full.features.levels[l].stride as f64;
+            // full-image point (80.4, 59.7) in each level's pixel coordinates
+            let at = |kl: &Intrinsics| (kl.cx + (80.4 - k.cx) / s, kl.cy + (59.7 - k.cy) / s);
+            let ((uf, vf), (uq, vq)) = (at(&kf), at(&kq));
+            assert!(full.features.levels[l].map.sample(uf, vf, &mut a));
+            assert!(q.features.levels[l].map.sample(uq, vq, &mut b));
+            for (x, y) in a.iter().zip(&b) {
+                assert!((x - y).abs() < 1e-5, "level {l}: {a:?} vs {b:?}");
+            }
+        }
     }
 }

@@ -82,7 +82,7 @@ fn prepare_pass_timed(
     extractor: &dyn FeatureExtractor,
     query: &QueryFrame,
     cfg: &AlignConfig,
-    roi_query: &mut Option<(Region, QueryFrame)>,
+    roi_query: &mut Option<(Vec<Region>, QueryFrame)>,
 ) -> (PreparedReference, [f64; 3]) {
     let t0 = Instant::now();
     let (w, h) = (query.k.width, query.k.height);
@@ -92,7 +92,8 @@ fn prepare_pass_timed(
         view.rgb.width as u32,
         view.rgb.height as u32,
     ];
-    let snap = extractor.strides().into_iter().max().unwrap_or(1);
+    let strides = extractor.strides();
+    let snap = strides.iter().copied().max().unwrap_or(1);
     let (roi, want) = match (cfg.query_roi_margin, cfg.masks.query_mask_radius) {
         (Some(m), _) => (
             Some(roi::extracted(crop, m, cfg.query_roi_slack, snap, w, h)),
@@ -107,8 +108,36 @@ fn prepare_pass_timed(
         .query_mask_radius
         .zip(roi)
         .map(|(r, region)| QueryMask::from_opacity(&view, region, cfg.masks.min_opacity, r));
-    let reusable =
-        mask.is_none() && matches!((&*roi_query, want), (Some((have, _)), Some(want)) if roi::covers(*have, want));
+    // Per-level regions (unmasked query): level l gets the margin scaled by its stride ([`roi::level_margin`]).
+    let per_level = match cfg.query_roi_margin {
+        Some(m) if mask.is_none() && cfg.query_roi_per_level => Some(
+            strides
+                .iter()
+                .map(|&s| {
+                    let ml = roi::level_margin(m, s, snap);
+                    (
+                        roi::extracted(crop, ml, cfg.query_roi_slack, s, w, h),
+                        roi::needed(crop, ml, w, h),
+                    )
+                })
+                .collect::<Vec<_>>(),
+        ),
+        _ => None,
+    };
+    let (rois, wants): (Option<Vec<Region>>, Option<Vec<Region>>) = match &per_level {
+        Some(v) => (
+            Some(v.iter().map(|r| r.0).collect()),
+            Some(v.iter().map(|r| r.1).collect()),
+        ),
+        None => (roi.map(|r| vec![r]), want.map(|r| vec![r])),
+    };
+    let reusable = mask.is_none()
+        && match (&*roi_query, &wants) {
+            (Some((have, _)), Some(want)) => {
+                have.len() == want.len() && have.iter().zip(want).all(|(h, w)| roi::covers(*h, *w))
+            }
+            _ => false,
+        };
     // The reference side and the query's features are independent: extracted concurrently.
     let ((prep, ref_s), fresh) = rayon::join(
         || {
@@ -124,9 +153,13 @@ fn prepare_pass_timed(
         },
         || {
             let t = Instant::now();
-            let q = match reusable {
-                true => None,
-                false => Some(roi.map(|r| (r, query.with_roi_masked(extractor, r, mask.as_ref())))),
+            let q = match (reusable, &per_level) {
+                (true, _) => None,
+                (false, Some(_)) => Some(rois.clone().map(|r| {
+                    let q = query.with_level_rois(extractor, &r);
+                    (r, q)
+                })),
+                (false, None) => Some(roi.map(|r| (vec![r], query.with_roi_masked(extractor, r, mask.as_ref())))),
             };
             (q, t.elapsed().as_secs_f64())
         },
@@ -152,7 +185,7 @@ pub fn refine(
     let (mut render_s, mut align_s) = (0.0, 0.0);
     let (mut ref_s, mut query_s, mut prep_s) = (0.0, 0.0, 0.0);
     let mut last_render: Option<Pose> = None;
-    let mut roi_query: Option<(Region, QueryFrame)> = None;
+    let mut roi_query: Option<(Vec<Region>, QueryFrame)> = None;
     for _ in 0..cfg.passes.max(1) {
         let t0 = Instant::now();
         let view = renderer.render(&query.k, &pose)?;

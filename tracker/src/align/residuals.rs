@@ -26,7 +26,7 @@ use super::config::AlignConfig;
 use super::query::QueryFrame;
 use super::reference::PreparedReference;
 use super::robust::{barron0, barron0_weight};
-use crate::lie::camera::{scale_intrinsics, J_px_xi};
+use crate::lie::camera::J_px_xi;
 use crate::lie::sample::DepthInvalid;
 
 /// Normal equations and cost of one level at one pose.
@@ -72,7 +72,7 @@ pub fn accumulate(
     derivatives: bool,
 ) -> Normal {
     let map = &query.features.levels[level].map;
-    let kl = scale_intrinsics(&query.feature_k(), query.features.levels[level].stride);
+    let kl = query.level_k(level);
     let c = prep.channels;
     let cf = cfg.feature_robust_scale;
     let mut dc = cfg.depth.clone();

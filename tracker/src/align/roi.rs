@@ -7,7 +7,9 @@
 //!   of the pyramid's coarsest stride, clipped ([`extracted`]). The snap keeps the block-averaging grid of every level
 //!   at the same phase as full-frame features, so the features of a pixel do not depend on where the crop fell;
 //!   the slack lets the next pass of the same frame, whose crop moved by a few pixels, reuse the features.
-//! - A later pass reuses the region when it covers what that pass needs ([`covers`]) and the query is not masked
+//! - With `query_roi_per_level`, each pyramid level gets its own region: the margin scaled by the level's stride
+//!   ([`level_margin`]: 48, 24, 12 px at strides 4, 2, 1), the slack added, snapped to the level's own stride.
+//! - A later pass reuses the region(s) when they cover what that pass needs ([`covers`]) and the query is not masked
 //!   by the reference (`masks.query_mask_radius`, which depends on each pass's render); otherwise it extracts anew.
 
 /// A rectangle of full-image pixels `[x0, y0, width, height]`.
@@ -38,6 +40,13 @@ pub fn extracted(crop: Region, margin: u32, slack: u32, snap: u32, width: u32, h
     [a, b, c - a, d - b]
 }
 
+/// The margin of the level of stride `stride` when the coarsest level's is `margin` (at stride `max_stride`):
+/// `⌈margin · stride / max_stride⌉`. A level's features reach `stride × (their support in level pixels)` full-image
+/// pixels around a point, so a level twice as fine needs half the context.
+pub fn level_margin(margin: u32, stride: u32, max_stride: u32) -> u32 {
+    (margin * stride).div_ceil(max_stride.max(1))
+}
+
 /// Whether `have` contains `want`.
 pub fn covers(have: Region, want: Region) -> bool {
     have[0] <= want[0]
@@ -60,6 +69,12 @@ mod tests {
         // clipped at the right and bottom borders even when those are not multiples of the snap
         let r = extracted([600, 450, 30, 20], 48, 8, 4, 638, 479);
         assert_eq!((r[0] + r[2], r[1] + r[3]), (638, 479));
+    }
+
+    #[test]
+    fn level_margins_scale_with_the_stride() {
+        assert_eq!([4, 2, 1].map(|s| level_margin(48, s, 4)), [48, 24, 12]);
+        assert_eq!(level_margin(10, 1, 4), 3);
     }
 
     #[test]

@@ -73,6 +73,18 @@ impl GradientExtractor {
             .collect()
     }
 
+    /// The level of stride `s` of `rgb`.
+    fn stride_level(&self, rgb: &ChannelMap, s: u32) -> FeatureLevel {
+        FeatureLevel {
+            stride: s,
+            // stride 1 reads the input itself (no copy)
+            map: match s {
+                0 | 1 => self.level(rgb),
+                _ => self.level(&ops::downsample(rgb, s)),
+            },
+        }
+    }
+
     /// One level's feature map from the block-averaged image (colour planes in parallel).
     fn level(&self, img: &ChannelMap) -> ChannelMap {
         let (w, h) = (img.width, img.height);
@@ -133,20 +145,14 @@ impl FeatureExtractor for GradientExtractor {
         self.cfg.strides.clone()
     }
     fn extract(&self, rgb: &ChannelMap) -> FeaturePyramid {
-        let levels = self
-            .cfg
-            .strides
-            .iter()
-            .map(|&s| FeatureLevel {
-                stride: s,
-                // stride 1 reads the input itself (no copy)
-                map: match s {
-                    0 | 1 => self.level(rgb),
-                    _ => self.level(&ops::downsample(rgb, s)),
-                },
-            })
-            .collect();
+        let levels = self.cfg.strides.iter().map(|&s| self.stride_level(rgb, s)).collect();
         FeaturePyramid { levels }
+    }
+    fn extract_level(&self, rgb: &ChannelMap, stride: u32) -> Option<FeatureLevel> {
+        self.cfg
+            .strides
+            .contains(&stride)
+            .then(|| self.stride_level(rgb, stride))
     }
 }
 

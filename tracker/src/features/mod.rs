@@ -48,6 +48,11 @@ pub trait FeatureExtractor: Send + Sync {
     fn strides(&self) -> Vec<u32>;
     /// Extracts the pyramid from a 3-channel RGB image in [0, 1].
     fn extract(&self, rgb: &ChannelMap) -> FeaturePyramid;
+    /// The level of stride `stride` alone (equal to that level of [`FeatureExtractor::extract`]); the default
+    /// extracts the whole pyramid and keeps the level.
+    fn extract_level(&self, rgb: &ChannelMap, stride: u32) -> Option<FeatureLevel> {
+        self.extract(rgb).levels.into_iter().find(|l| l.stride == stride)
+    }
 }
 
 /// The extractor selected by name: `"rgb"` or `"gradient"` (the default); `None` for an unknown name.

@@ -36,17 +36,19 @@ impl FeatureExtractor for RgbExtractor {
         self.strides.clone()
     }
     fn extract(&self, rgb: &ChannelMap) -> FeaturePyramid {
-        let levels = self
-            .strides
-            .iter()
-            .map(|&s| {
-                let mut map = ops::downsample(rgb, s);
-                ops::l2_normalise(&mut map, 1e-3);
-                FeatureLevel { stride: s, map }
-            })
-            .collect();
+        let levels = self.strides.iter().map(|&s| rgb_level(rgb, s)).collect();
         FeaturePyramid { levels }
     }
+    fn extract_level(&self, rgb: &ChannelMap, stride: u32) -> Option<FeatureLevel> {
+        self.strides.contains(&stride).then(|| rgb_level(rgb, stride))
+    }
+}
+
+/// The level of stride `s`: block average, normalised.
+fn rgb_level(rgb: &ChannelMap, s: u32) -> FeatureLevel {
+    let mut map = ops::downsample(rgb, s);
+    ops::l2_normalise(&mut map, 1e-3);
+    FeatureLevel { stride: s, map }
 }
 
 #[cfg(test)]
