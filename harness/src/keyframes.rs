@@ -99,6 +99,7 @@ impl KeyframeRenderer {
                 k,
                 t_cam_obj: set.pose(i),
                 crop_offset: [x0 as u32, y0 as u32],
+                geometry: Default::default(),
             });
         }
         Self::from_views(views)

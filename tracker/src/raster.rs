@@ -163,6 +163,7 @@ impl ReferenceRenderer for MeshRenderer {
             k: *k,
             t_cam_obj: *t_cam_obj,
             crop_offset: [x0 as u32, y0 as u32],
+            geometry: Default::default(),
         })
     }
 }

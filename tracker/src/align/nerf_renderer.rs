@@ -20,6 +20,7 @@ pub fn view_from_render(r: &Render, k: &Intrinsics, t_cam_obj: &Pose) -> Referen
         k: *k,
         t_cam_obj: *t_cam_obj,
         crop_offset: [r.crop.x, r.crop.y],
+        geometry: Default::default(),
     }
 }
 

@@ -157,6 +157,7 @@ mod tests {
             },
             t_cam_obj: Pose::identity(),
             crop_offset: [30, 40],
+            geometry: Default::default(),
         }
     }
 

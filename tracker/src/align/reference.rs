@@ -11,6 +11,8 @@
 //!   the reference silhouette: features near it see the render's empty background, which a real frame does not
 //!   have, so the optimizer can leave such points out (`MaskConfig::silhouette_margin`).
 
+use std::sync::{Arc, OnceLock};
+
 use geometry::{Intrinsics, Pose};
 use nalgebra::Point3;
 
@@ -34,6 +36,9 @@ pub struct ReferenceView {
     pub t_cam_obj: Pose,
     /// Full-image pixel of the crop's top-left pixel, `(x0, y0)`.
     pub crop_offset: [u32; 2],
+    /// The visibility and silhouette data the first [`PreparedReference`] of this view computed, shared by its
+    /// clones (a cache hit prepares the same view again); empty for a new view (`Default::default()`).
+    pub geometry: Arc<OnceLock<ViewGeometry>>,
 }
 
 impl ReferenceView {
@@ -149,14 +154,42 @@ pub fn distance_to_outside(inside: &[bool], w: usize, h: usize) -> Vec<f32> {
     out
 }
 
-impl PreparedReference {
-    /// Selects the visible points among `points_obj` and samples the reference features at every level.
-    pub fn new(
-        view: &ReferenceView,
-        points_obj: &[Point3<f64>],
-        extractor: &dyn FeatureExtractor,
-        masks: &MaskConfig,
-    ) -> Self {
+/// What a preparation derives from a view's geometry alone (opacity, depth, pose) — the visible points, their
+/// rendered depth and their distance to the silhouette — kept with the view ([`ReferenceView::geometry`]) so that
+/// a view served again by the reference cache is not tested again. Keyed by the point set and the masks it used.
+#[derive(Debug, Clone)]
+pub struct ViewGeometry {
+    key: GeometryKey,
+    visible: Vec<Point3<f64>>,
+    depth_ref: Vec<f64>,
+    silhouette_distance: Vec<f32>,
+}
+
+/// Identifies the inputs of a [`ViewGeometry`] besides the view: the point set (address, length, first point) and the
+/// visibility masks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct GeometryKey {
+    points: (usize, usize, [u64; 3]),
+    min_opacity: u64,
+    visibility_tol: u64,
+}
+
+impl GeometryKey {
+    fn of(points_obj: &[Point3<f64>], masks: &MaskConfig) -> Self {
+        let first = points_obj
+            .first()
+            .map_or([0; 3], |p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()]);
+        GeometryKey {
+            points: (points_obj.as_ptr() as usize, points_obj.len(), first),
+            min_opacity: masks.min_opacity.to_bits(),
+            visibility_tol: masks.visibility_tol.to_bits(),
+        }
+    }
+}
+
+impl ViewGeometry {
+    /// Visibility (projection into the crop, opacity, z-test) and silhouette distances of `points_obj` in `view`.
+    fn compute(view: &ReferenceView, points_obj: &[Point3<f64>], masks: &MaskConfig) -> Self {
         let kc = view.crop_k();
         let mut visible = Vec::new();
         let mut depth_ref = Vec::new();
@@ -193,6 +226,42 @@ impl PreparedReference {
                 dist[y.min(view.opacity.height - 1) * view.opacity.width + x.min(view.opacity.width - 1)]
             })
             .collect();
+        ViewGeometry {
+            key: GeometryKey::of(points_obj, masks),
+            visible,
+            depth_ref,
+            silhouette_distance,
+        }
+    }
+}
+
+impl PreparedReference {
+    /// Selects the visible points among `points_obj` and samples the reference features at every level.
+    pub fn new(
+        view: &ReferenceView,
+        points_obj: &[Point3<f64>],
+        extractor: &dyn FeatureExtractor,
+        masks: &MaskConfig,
+    ) -> Self {
+        let key = GeometryKey::of(points_obj, masks);
+        let computed;
+        let geo = match view.geometry.get().filter(|g| g.key == key) {
+            Some(g) => g,
+            None => {
+                computed = ViewGeometry::compute(view, points_obj, masks);
+                // the first preparation of a view keeps its geometry for the next ones (cache hits)
+                match view.geometry.set(computed.clone()) {
+                    Ok(()) => view.geometry.get().expect("just set"),
+                    Err(_) => &computed,
+                }
+            }
+        };
+        let (visible, depth_ref, silhouette_distance) = (
+            geo.visible.clone(),
+            geo.depth_ref.clone(),
+            geo.silhouette_distance.clone(),
+        );
+        let kc = view.crop_k();
         let pyramid = extractor.extract(&view.rgb);
         let channels = extractor.channels();
         let mut features = Vec::new();
@@ -251,6 +320,48 @@ pub fn points_from_view(view: &ReferenceView, step: usize, min_opacity: f64) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_view_prepared_again_reuses_its_geometry_and_other_points_recompute_it() {
+        use crate::align::synthetic::SyntheticScene;
+        use crate::features::GradientExtractor;
+        use nalgebra::{Translation3, Vector3};
+        let k = Intrinsics {
+            fx: 200.0,
+            fy: 210.0,
+            cx: 40.3,
+            cy: 30.7,
+            width: 80,
+            height: 60,
+        };
+        let pose = Pose::from_parts(
+            Translation3::new(0.002, -0.001, 0.5),
+            crate::lie::exp_so3(&Vector3::new(0.1, 0.3, -0.2)),
+        );
+        let view = SyntheticScene::new(Vector3::new(0.03, 0.02, 0.02), 1).reference(&k, &pose, 2);
+        let (ext, masks) = (GradientExtractor::default(), MaskConfig::default());
+        let points = points_from_view(&view, 2, 0.5);
+        assert!(view.geometry.get().is_none());
+        let first = PreparedReference::new(&view, &points, &ext, &masks);
+        assert!(
+            view.geometry.get().is_some(),
+            "the first preparation keeps its geometry"
+        );
+        // A clone (what a cache hit hands out) shares it and prepares the same points.
+        let again = PreparedReference::new(&view.clone(), &points, &ext, &masks);
+        assert_eq!(again.points_obj, first.points_obj);
+        assert_eq!(again.silhouette_distance, first.silhouette_distance);
+        assert_eq!(again.depth_ref, first.depth_ref);
+        // Another point set does not take the stored geometry: same result as on a fresh view.
+        let half = &points[..points.len() / 2];
+        let mut fresh = view.clone();
+        fresh.geometry = Default::default();
+        let a = PreparedReference::new(&view, half, &ext, &masks);
+        let b = PreparedReference::new(&fresh, half, &ext, &masks);
+        assert_eq!(a.points_obj, b.points_obj);
+        assert!(a.points_obj.len() < first.points_obj.len());
+        assert_eq!(a.silhouette_distance, b.silhouette_distance);
+    }
 
     #[test]
     fn distance_to_outside_counts_steps_to_the_nearest_outside_pixel() {

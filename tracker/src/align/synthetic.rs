@@ -236,6 +236,7 @@ impl SyntheticScene {
             k: *k,
             t_cam_obj: *t_cam_obj,
             crop_offset: [x0, y0],
+            geometry: Default::default(),
         }
     }
 
