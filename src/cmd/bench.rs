@@ -38,7 +38,8 @@ pub struct Args {
     /// Overrides of the alignment configuration as (partial) JSON, e.g. `{"passes": 1}`.
     #[arg(long)]
     pub align: Option<String>,
-    /// Overrides of the cache configuration (when on) as (partial) JSON, e.g. `{"max_translation": 0.004}`.
+    /// Overrides of the cache configuration (when on) as (partial) JSON, e.g. `{"max_translation": 0.004}`; RGB-D
+    /// runs use `depth_max_translation` / `depth_max_rotation` instead of `max_translation` / `max_rotation`.
     #[arg(long)]
     pub cache_config: Option<String>,
     /// Write the Markdown report here (e.g. results/bench_track.md).
