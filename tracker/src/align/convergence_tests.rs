@@ -449,9 +449,9 @@ fn bench_track_640x480() {
                 let query = QueryFrame::without_features(img.rgb.clone(), rgbd.then(|| img.depth.clone()), k);
                 let rep = refine(renderer, &points, &ext, &query, &pose, &cfg).expect("refine");
                 total += t0.elapsed().as_secs_f64();
-                feat += query.extract_seconds;
+                feat += query.extract_seconds + rep.query_features_seconds;
                 render += rep.render_seconds;
-                prep += rep.prepare_seconds;
+                prep += rep.reference_features_seconds;
                 opt += rep.align_seconds;
                 pose = rep.pose;
                 worst = worst.max(pose_distance(&pose, &pose_at(i)).0);
