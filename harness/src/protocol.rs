@@ -52,8 +52,12 @@ pub struct StepInfo {
     pub iterations: u32,
     /// Reference render time, milliseconds.
     pub ms_render: f64,
-    /// Feature extraction time, milliseconds.
+    /// Feature extraction time (reference and query), wall time, milliseconds.
     pub ms_features: f64,
+    /// The reference side of `ms_features` (compositing, visibility, reference features), its own time, ms.
+    pub ms_ref_features: f64,
+    /// The query frame's features, its own time, ms (may overlap `ms_ref_features` where they run concurrently).
+    pub ms_query_features: f64,
     /// Optimisation time, milliseconds.
     pub ms_optimize: f64,
     /// Whole step, milliseconds (measured by the protocol when the tracker leaves it 0).

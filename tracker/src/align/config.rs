@@ -16,7 +16,10 @@ pub struct LmConfig {
     pub lambda_max: f64,
     /// Iteration cap per level, coarse to fine; the last entry is reused for further levels.
     pub max_iterations: Vec<usize>,
-    /// Stop when an accepted step moves less than this, metres (translation part of ξ).
+    /// Stop when an accepted step moves less than this, metres (translation part of ξ). 10 µm (and 1e-5 rad)
+    /// instead of 1 µm / 1e-6 rad: measured on the twins (mustard 0050, drill 0050, frames 1–100, RGB and RGB-D,
+    /// 2026-12-14) 15–25 % fewer LM iterations with median ADD within 0.01 mm and jitter within 0.01 mm / 0.01°;
+    /// 3e-5 began to add rotation jitter (mustard RGB-D 0.91° → 1.12°).
     pub step_tol_translation: f64,
     /// Stop when an accepted step rotates less than this, radians (and the translation test holds).
     pub step_tol_rotation: f64,
@@ -34,8 +37,8 @@ impl Default for LmConfig {
             lambda_min: 1e-6,
             lambda_max: 1e4,
             max_iterations: vec![30, 30, 30],
-            step_tol_translation: 1e-6,
-            step_tol_rotation: 1e-6,
+            step_tol_translation: 1e-5,
+            step_tol_rotation: 1e-5,
             gradient_tol: 1e-10,
             min_points: 12,
         }
@@ -160,6 +163,12 @@ pub struct AlignConfig {
     /// [`super::QueryFrame`] already has. The margin must cover the descriptor's support at the coarsest level
     /// (measured: 32 px lost 1 of 100 RGB-D trials and 2 of 30 occluded ones at stride 4; 48 px lost none).
     pub query_roi_margin: Option<u32>,
+    /// Extra pixels on each side of the extracted query region beyond `query_roi_margin`, so that the next pass of
+    /// the same frame, whose reference crop moved by a few pixels, can reuse the features ([`super::roi`]).
+    pub query_roi_slack: u32,
+    /// Give each pyramid level its own query region, the margin scaled by its stride ([`super::roi`]): the fine
+    /// levels, which cost the most, then cover much less than the coarse level's context.
+    pub query_roi_per_level: bool,
 }
 
 impl Default for AlignConfig {
@@ -173,6 +182,8 @@ impl Default for AlignConfig {
             passes: 2,
             composite_background: true,
             query_roi_margin: Some(48),
+            query_roi_slack: 8,
+            query_roi_per_level: true,
         }
     }
 }

@@ -17,6 +17,7 @@ use super::query::QueryFrame;
 use super::query_mask::QueryMask;
 use super::reference::{PreparedReference, ReferenceRenderer, ReferenceView, RenderError};
 use super::report::{AlignReport, Termination};
+use super::roi::{self, Region};
 use crate::features::FeatureExtractor;
 
 /// Why a refinement could not run.
@@ -42,8 +43,16 @@ pub struct RefineReport {
     pub passes: Vec<AlignReport>,
     /// Seconds spent rendering references.
     pub render_seconds: f64,
-    /// Seconds spent compositing, extracting reference (and region-of-interest query) features, visibility.
+    /// Seconds spent compositing, extracting reference (and region-of-interest query) features, visibility (wall
+    /// time; the reference side and the query features run concurrently, so their times below overlap).
     pub prepare_seconds: f64,
+    /// The reference side of the preparation (compositing, visibility, reference features), its own wall time.
+    #[serde(default)]
+    pub reference_features_seconds: f64,
+    /// The query's region-of-interest features (0 when the frame brought its own or a pass reused them), its own
+    /// wall time.
+    #[serde(default)]
+    pub query_features_seconds: f64,
     /// Seconds spent in the optimizer.
     pub align_seconds: f64,
 }
@@ -52,43 +61,114 @@ pub struct RefineReport {
 /// when configured, the query's region-of-interest features; with `masks.query_mask_radius`, both images are
 /// restricted to the reference's dilated opacity ([`QueryMask`]) before their features are extracted.
 pub(crate) fn prepare_pass(
-    mut view: ReferenceView,
+    view: ReferenceView,
     points_obj: &[Point3<f64>],
     extractor: &dyn FeatureExtractor,
     query: &QueryFrame,
     cfg: &AlignConfig,
 ) -> (PreparedReference, Option<QueryFrame>) {
-    let [x0, y0] = view.crop_offset;
-    let roi = match (cfg.query_roi_margin, cfg.masks.query_mask_radius) {
-        (Some(m), _) => Some([
-            x0.saturating_sub(m),
-            y0.saturating_sub(m),
-            view.rgb.width as u32 + 2 * m,
-            view.rgb.height as u32 + 2 * m,
-        ]),
+    let mut roi_query = None;
+    let (prep, _) = prepare_pass_timed(view, points_obj, extractor, query, cfg, &mut roi_query);
+    (prep, roi_query.map(|(_, q)| q))
+}
+
+/// [`prepare_pass`] with the region-of-interest query kept in `roi_query` (with the region it was extracted over)
+/// and reused from there when it covers what this pass needs ([`super::roi`]). The reference side and the query
+/// features run concurrently (rayon); returns `[reference side, query features, wall time of the whole]`, seconds
+/// (the first two overlap).
+fn prepare_pass_timed(
+    mut view: ReferenceView,
+    points_obj: &[Point3<f64>],
+    extractor: &dyn FeatureExtractor,
+    query: &QueryFrame,
+    cfg: &AlignConfig,
+    roi_query: &mut Option<(Vec<Region>, QueryFrame)>,
+) -> (PreparedReference, [f64; 3]) {
+    let t0 = Instant::now();
+    let (w, h) = (query.k.width, query.k.height);
+    let crop = [
+        view.crop_offset[0],
+        view.crop_offset[1],
+        view.rgb.width as u32,
+        view.rgb.height as u32,
+    ];
+    let strides = extractor.strides();
+    let snap = strides.iter().copied().max().unwrap_or(1);
+    let (roi, want) = match (cfg.query_roi_margin, cfg.masks.query_mask_radius) {
+        (Some(m), _) => (
+            Some(roi::extracted(crop, m, cfg.query_roi_slack, snap, w, h)),
+            Some(roi::needed(crop, m, w, h)),
+        ),
         // a masked query is per object: extract it over the whole frame
-        (None, Some(_)) => Some([0, 0, query.k.width, query.k.height]),
-        (None, None) => None,
+        (None, Some(_)) => (Some([0, 0, w, h]), Some([0, 0, w, h])),
+        (None, None) => (None, None),
     };
-    let mask = cfg.masks.query_mask_radius.zip(roi).map(|(r, roi)| {
-        let [rx, ry, rw, rh] = roi;
-        let region = [
-            rx,
-            ry,
-            rw.min(query.k.width.saturating_sub(rx)),
-            rh.min(query.k.height.saturating_sub(ry)),
-        ];
-        QueryMask::from_opacity(&view, region, cfg.masks.min_opacity, r)
-    });
-    if cfg.composite_background {
-        view = view.composited_over(&query.rgb);
+    let mask = cfg
+        .masks
+        .query_mask_radius
+        .zip(roi)
+        .map(|(r, region)| QueryMask::from_opacity(&view, region, cfg.masks.min_opacity, r));
+    // Per-level regions (unmasked query): level l gets the margin scaled by its stride ([`roi::level_margin`]).
+    let per_level = match cfg.query_roi_margin {
+        Some(m) if mask.is_none() && cfg.query_roi_per_level => Some(
+            strides
+                .iter()
+                .map(|&s| {
+                    let ml = roi::level_margin(m, s, snap);
+                    (
+                        roi::extracted(crop, ml, cfg.query_roi_slack, s, w, h),
+                        roi::needed(crop, ml, w, h),
+                    )
+                })
+                .collect::<Vec<_>>(),
+        ),
+        _ => None,
+    };
+    let (rois, wants): (Option<Vec<Region>>, Option<Vec<Region>>) = match &per_level {
+        Some(v) => (
+            Some(v.iter().map(|r| r.0).collect()),
+            Some(v.iter().map(|r| r.1).collect()),
+        ),
+        None => (roi.map(|r| vec![r]), want.map(|r| vec![r])),
+    };
+    let reusable = mask.is_none()
+        && match (&*roi_query, &wants) {
+            (Some((have, _)), Some(want)) => {
+                have.len() == want.len() && have.iter().zip(want).all(|(h, w)| roi::covers(*h, *w))
+            }
+            _ => false,
+        };
+    // The reference side and the query's features are independent: extracted concurrently.
+    let ((prep, ref_s), fresh) = rayon::join(
+        || {
+            let t = Instant::now();
+            if cfg.composite_background {
+                view = view.composited_over(&query.rgb);
+            }
+            if let Some(m) = &mask {
+                m.apply(&mut view.rgb, view.crop_offset);
+            }
+            let prep = PreparedReference::new(&view, points_obj, extractor, &cfg.masks);
+            (prep, t.elapsed().as_secs_f64())
+        },
+        || {
+            let t = Instant::now();
+            let q = match (reusable, &per_level) {
+                (true, _) => None,
+                (false, Some(_)) => Some(rois.clone().map(|r| {
+                    let q = query.with_level_rois(extractor, &r);
+                    (r, q)
+                })),
+                (false, None) => Some(roi.map(|r| (vec![r], query.with_roi_masked(extractor, r, mask.as_ref())))),
+            };
+            (q, t.elapsed().as_secs_f64())
+        },
+    );
+    let (fresh, query_s) = fresh;
+    if let Some(q) = fresh {
+        *roi_query = q;
     }
-    if let Some(m) = &mask {
-        m.apply(&mut view.rgb, view.crop_offset);
-    }
-    let prep = PreparedReference::new(&view, points_obj, extractor, &cfg.masks);
-    let roi_query = roi.map(|roi| query.with_roi_masked(extractor, roi, mask.as_ref()));
-    (prep, roi_query)
+    (prep, [ref_s, query_s, t0.elapsed().as_secs_f64()])
 }
 
 /// Refines `init` against `query` for the object `renderer` draws, whose surface points are `points_obj`.
@@ -102,8 +182,10 @@ pub fn refine(
 ) -> Result<RefineReport, RefineError> {
     let mut pose = *init;
     let mut passes = Vec::new();
-    let (mut render_s, mut prep_s, mut align_s) = (0.0, 0.0, 0.0);
+    let (mut render_s, mut align_s) = (0.0, 0.0);
+    let (mut ref_s, mut query_s, mut prep_s) = (0.0, 0.0, 0.0);
     let mut last_render: Option<Pose> = None;
+    let mut roi_query: Option<(Vec<Region>, QueryFrame)> = None;
     for _ in 0..cfg.passes.max(1) {
         let t0 = Instant::now();
         let view = renderer.render(&query.k, &pose)?;
@@ -115,13 +197,14 @@ pub fn refine(
             break;
         }
         last_render = Some(view.t_cam_obj);
-        let (prep, roi_query) = prepare_pass(view, points_obj, extractor, query, cfg);
-        let q = roi_query.as_ref().unwrap_or(query);
+        let (prep, [r_s, q_s, p_s]) = prepare_pass_timed(view, points_obj, extractor, query, cfg, &mut roi_query);
+        ref_s += r_s;
+        query_s += q_s;
+        prep_s += p_s;
+        let q = roi_query.as_ref().map_or(query, |(_, q)| q);
         let t2 = Instant::now();
         let rep = align(&prep, q, &pose, cfg)?;
-        let t3 = Instant::now();
-        prep_s += (t2 - t1).as_secs_f64();
-        align_s += (t3 - t2).as_secs_f64();
+        align_s += t2.elapsed().as_secs_f64();
         pose = rep.pose;
         passes.push(rep);
     }
@@ -131,6 +214,8 @@ pub fn refine(
         passes,
         render_seconds: render_s,
         prepare_seconds: prep_s,
+        reference_features_seconds: ref_s,
+        query_features_seconds: query_s,
         align_seconds: align_s,
     })
 }
