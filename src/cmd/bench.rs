@@ -35,9 +35,9 @@ pub struct Args {
     /// Interleaved repetitions of every setting (fps = median over them).
     #[arg(long, default_value_t = 1)]
     pub repeats: usize,
-    /// Overrides of the alignment configuration as (partial) JSON, e.g. `{"passes": 1}`.
-    #[arg(long)]
-    pub align: Option<String>,
+    /// `--features`, `--strides` and `--align` (as for `pixtrack refine`).
+    #[command(flatten)]
+    pub tuning: super::tuning::TuningArgs,
     /// Overrides of the cache configuration (when on) as (partial) JSON, e.g. `{"max_translation": 0.004}`; RGB-D
     /// runs use `depth_max_translation` / `depth_max_rotation` instead of `max_translation` / `max_rotation`.
     #[arg(long)]
@@ -93,9 +93,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         assets: args.assets.clone(),
         ..Default::default()
     };
-    if let Some(j) = &args.align {
-        base.align = serde_json::from_str(j).with_context(|| format!("--align {j}"))?;
-    }
+    base.features = args.tuning.features()?;
+    base.strides = args.tuning.strides()?;
+    base.align = args.tuning.align()?;
     if let Some(j) = &args.cache_config {
         base.cache = Some(serde_json::from_str(j).with_context(|| format!("--cache-config {j}"))?);
     }
