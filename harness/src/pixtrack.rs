@@ -62,15 +62,7 @@ pub enum ReferenceSource {
     StaticKeyframe,
 }
 
-/// The pyramid of `PixTrackConfig::default()`: stride 8 in front of the tracker's `[4, 2, 1]`.
-pub const DEFAULT_PIXTRACK_STRIDES: [u32; 4] = [8, 4, 2, 1];
-
 fn default_strides() -> Vec<u32> {
-    DEFAULT_PIXTRACK_STRIDES.to_vec()
-}
-
-/// What a config written before the `strides` field meant: the tracker's three-level pyramid.
-fn strides_before_the_field() -> Vec<u32> {
     tracker::features::DEFAULT_STRIDES.to_vec()
 }
 
@@ -103,13 +95,12 @@ pub struct PixTrackConfig {
     pub point_voxel_fraction: f64,
     /// Texture downsampling factor at load (the 4096² YCB textures alias at tracking scale).
     pub texture_downsample: u32,
-    /// Feature pyramid strides, coarse to fine (default `[8, 4, 2, 1]`; `align.query_roi_margin` is raised to
-    /// cover the coarsest level's support, [`roi_margin_for`]). Measured on main at 0572f0a
-    /// (`results/basin_notes.md`): the stride-8 level lifts real 0050/000629 RGB-D at 2 cm / 5° from 97 / 100 / 70 %
-    /// to 93 / 100 / 87 % (cracker / mustard / drill), leaves the twin basin within a trial or two, and leaves the
-    /// tracking clips of `make bench-track` at the same accuracy (median ADD within 0.03 mm) and fps (ratio
-    /// 0.7–1.4 under load, median 1.1). A config file without the field means `[4, 2, 1]`, the pyramid before it.
-    #[serde(default = "strides_before_the_field")]
+    /// Feature pyramid strides, coarse to fine (default `[4, 2, 1]`; `align.query_roi_margin` is raised to cover
+    /// the coarsest level's support, [`roi_margin_for`]). `[8, 4, 2, 1]` was measured on main (14 Dec,
+    /// `results/basin_notes.md`): it lifts real 0050/000629 RGB-D at 2 cm / 5° from 97 / 100 / 70 % to 93 / 100 / 87 %
+    /// (cracker / mustard / drill) but makes RGB *tracking* worse over 600 frames (mustard 2 → 51 relocalisations,
+    /// cracker 29 → 45), so it is not the default.
+    #[serde(default = "default_strides")]
     pub strides: Vec<u32>,
     /// Rendered template or static keyframe as the reference.
     #[serde(default)]
@@ -559,7 +550,7 @@ mod tests {
     #[test]
     fn configs_written_before_the_strides_field_read_with_the_default_pyramid() {
         let mut v = serde_json::to_value(PixTrackConfig::default()).unwrap();
-        assert_eq!(v["strides"], serde_json::json!([8, 4, 2, 1]));
+        assert_eq!(v["strides"], serde_json::json!([4, 2, 1]));
         v.as_object_mut().unwrap().remove("strides");
         let back: PixTrackConfig = serde_json::from_value(v).unwrap();
         assert_eq!(back.strides, vec![4, 2, 1]);

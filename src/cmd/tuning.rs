@@ -9,9 +9,9 @@ pub struct TuningArgs {
     /// Query/reference features: gradient (the illumination-robust default) or rgb (raw colour, ablation).
     #[arg(long, default_value = "gradient")]
     pub features: String,
-    /// Feature pyramid strides, coarse to fine, comma-separated (the default 8,4,2,1 puts a stride-8 level in front
-    /// of the tracker's 4,2,1; the query region-of-interest margin grows to 12 px of the coarsest level).
-    #[arg(long, default_value = "8,4,2,1")]
+    /// Feature pyramid strides, coarse to fine, comma-separated (e.g. 8,4,2,1 adds a coarser level, measured in
+    /// results/basin_notes.md; the query region-of-interest margin grows to 12 px of the coarsest level).
+    #[arg(long, default_value = "4,2,1")]
     pub strides: String,
     /// Overrides of the alignment configuration as (partial) JSON, e.g. `{"passes": 3, "masks":
     /// {"silhouette_margin": 0}}`; fields left out keep their defaults.
