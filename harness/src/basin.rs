@@ -107,17 +107,7 @@ pub struct CaseResult {
 
 /// Median of the finite values (`NaN` when there are none; the mean of the middle two for an even count).
 pub fn median(values: impl IntoIterator<Item = f64>) -> f64 {
-    let mut v: Vec<f64> = values.into_iter().filter(|x| x.is_finite()).collect();
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
+    crate::metrics::median(values.into_iter().filter(|x| x.is_finite()))
 }
 
 impl CaseResult {

@@ -11,7 +11,7 @@
 //! relocalisations) is reported beside the speed so that a faster setting cannot hide a loss.
 
 use crate::error::{HarnessError, Result};
-use crate::metrics::PointTree;
+use crate::metrics::{median, PointTree};
 use crate::pixtrack::{PixTrackConfig, PixTrackMethod};
 use crate::protocol::{run_track, ProtocolConfig, Scored};
 use crate::run::{load, Method, Mode, TrackJob};
@@ -103,31 +103,7 @@ fn clip_jitter(run: &[Scored]) -> (f64, f64) {
             .expect("one segment")
             .push(crate::metrics::error_vectors(&s.est, &s.gt));
     }
-    let (mut st, mut sr, mut n) = (0.0, 0.0, 0usize);
-    for seg in segments.iter().filter(|s| s.len() >= 3) {
-        let (jt, jr) = crate::metrics::jitter(seg);
-        let k = (seg.len() - 2) as f64;
-        st += jt * jt * k;
-        sr += jr * jr * k;
-        n += seg.len() - 2;
-    }
-    match n {
-        0 => (0.0, 0.0),
-        _ => ((st / n as f64).sqrt(), (sr / n as f64).sqrt()),
-    }
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
+    crate::metrics::pooled_jitter(&segments)
 }
 
 fn stage(s: &Scored) -> [f64; 6] {
@@ -197,8 +173,8 @@ pub fn summarize(job: &TrackJob, mode: Mode, cache: bool, diameter_m: f64, runs:
         median: stage_ms(&all, median),
         mean: stage_ms(&all, mean),
         hit_rate: all.iter().filter(|s| s.info.cache_hit).count() as f64 / all.len().max(1) as f64,
-        iterations: median(all.iter().map(|s| s.info.iterations as f64).collect()),
-        median_add_mm: median(first.iter().map(|s| err(s) * 1000.0).collect()),
+        iterations: median(all.iter().map(|s| s.info.iterations as f64)),
+        median_add_mm: median(first.iter().map(|s| err(s) * 1000.0)),
         add_below_5: first.iter().filter(|s| err(s) < 0.05 * diameter_m).count() as f64 / n,
         add_below_15: first.iter().filter(|s| err(s) < 0.15 * diameter_m).count() as f64 / n,
         relocalizations: first.iter().filter(|s| s.relocalized).count(),

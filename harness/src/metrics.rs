@@ -130,6 +130,40 @@ pub fn jitter(errors: &[(Vector3<f64>, Vector3<f64>)]) -> (f64, f64) {
     ((st / n).sqrt() * 1000.0, (sr / n).sqrt().to_degrees())
 }
 
+/// Jitter pooled over several contiguous runs (`(mm, degrees)`): the RMS of every second difference of every run
+/// of at least 3 frames, each run weighted by its number of second differences; `(0, 0)` when no run has 3
+/// frames. A relocalisation or a gap in the frame numbers is where one run ends and the next begins.
+pub fn pooled_jitter<R: AsRef<[(Vector3<f64>, Vector3<f64>)]>>(runs: &[R]) -> (f64, f64) {
+    let (mut sq_t, mut sq_r, mut n) = (0.0, 0.0, 0usize);
+    for run in runs.iter().map(AsRef::as_ref).filter(|r| r.len() >= 3) {
+        let (jt, jr) = jitter(run);
+        let k = run.len() - 2;
+        sq_t += jt * jt * k as f64;
+        sq_r += jr * jr * k as f64;
+        n += k;
+    }
+    match n {
+        0 => (0.0, 0.0),
+        _ => ((sq_t / n as f64).sqrt(), (sq_r / n as f64).sqrt()),
+    }
+}
+
+/// Median of `values`, the mean of the middle two for an even count; `NaN` when empty. Infinite values (failed
+/// frames) count like any other.
+pub fn median(values: impl IntoIterator<Item = f64>) -> f64 {
+    let mut v: Vec<f64> = values.into_iter().collect();
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -202,6 +236,22 @@ mod tests {
         assert!((auc(&e, 0.1) - 0.4).abs() < 1e-12);
         assert!((auc(&[0.0; 3], 0.1) - 1.0).abs() < 1e-12);
         assert_eq!(auc(&[], 0.1), 0.0);
+    }
+
+    #[test]
+    fn pooled_jitter_weights_runs_by_their_second_differences_and_skips_short_ones() {
+        let e = |x: f64| (Vector3::new(x, 0.0, 0.0), Vector3::zeros());
+        // shake of ±1 mm: every second difference 4 mm; a straight run: 0; a 2-frame run: ignored
+        let shake: Vec<_> = (0..6).map(|i| e(if i % 2 == 0 { 0.001 } else { -0.001 })).collect();
+        let straight: Vec<_> = (0..4).map(|i| e(0.001 * i as f64)).collect();
+        let short = vec![e(0.5), e(-0.5)];
+        let (jt, jr) = pooled_jitter(&[shake, straight, short]);
+        // 4 terms of 4 mm and 2 of 0 mm: sqrt(4·16 / 6)
+        assert!((jt - (64.0f64 / 6.0).sqrt()).abs() < 1e-9, "{jt}");
+        assert_eq!(jr, 0.0);
+        assert_eq!(pooled_jitter::<Vec<_>>(&[vec![e(1.0)]]), (0.0, 0.0));
+        assert!(median([]).is_nan());
+        assert_eq!(median([f64::INFINITY, 1.0, 3.0, 2.0]), 2.5);
     }
 
     #[test]

@@ -4,7 +4,7 @@
 //! A failed frame is a failure in every accuracy figure (its error counts as infinite), and every frame is in
 //! the denominator. Jitter is computed over runs of consecutive frame numbers that no relocalisation breaks.
 
-use crate::metrics::{auc, fraction_below, jitter};
+use crate::metrics::{auc, fraction_below, pooled_jitter};
 use crate::protocol::Status;
 use crate::records::{pose_from_field, FrameRecord};
 use serde::Serialize;
@@ -78,30 +78,21 @@ pub fn summarize(records: &[FrameRecord], diameter_mm: &dyn Fn(&str) -> Option<f
         let adds_m: Vec<f64> = adds.iter().map(|v| v / 1000.0).collect();
 
         // jitter over unbroken runs of consecutive frames of one video
-        let (mut sq_t, mut sq_r, mut n_terms) = (0.0, 0.0, 0usize);
-        let mut run: Vec<_> = Vec::new();
-        let mut flush = |run: &mut Vec<_>| {
-            if run.len() >= 3 {
-                let (jt, jr) = jitter(run);
-                let k = run.len() - 2;
-                sq_t += jt * jt * k as f64;
-                sq_r += jr * jr * k as f64;
-                n_terms += k;
-            }
-            run.clear();
-        };
+        let mut runs: Vec<Vec<_>> = Vec::new();
         let mut prev: Option<(&str, u32)> = None;
         for r in &rows {
             let contiguous = prev.is_some_and(|(v, f)| v == r.video && f + 1 == r.frame) && !r.relocalized;
             if !contiguous {
-                flush(&mut run);
+                runs.push(Vec::new());
             }
             prev = Some((r.video.as_str(), r.frame));
             if let (Some(est), Some(gt)) = (pose_from_field(&r.est), pose_from_field(&r.gt)) {
-                run.push(crate::metrics::error_vectors(&est, &gt));
+                runs.last_mut()
+                    .expect("a run")
+                    .push(crate::metrics::error_vectors(&est, &gt));
             }
         }
-        flush(&mut run);
+        let (jitter_mm, jitter_deg) = pooled_jitter(&runs);
         let total_ms: f64 = rows.iter().map(|r| r.ms_total).sum();
         let n = rows.len();
         out.push(Summary {
@@ -116,16 +107,8 @@ pub fn summarize(records: &[FrameRecord], diameter_mm: &dyn Fn(&str) -> Option<f
             adds_below: THRESHOLDS.map(|t| fraction_below(&adds, t * d)),
             auc_add: auc(&add_m, 0.1),
             auc_adds: auc(&adds_m, 0.1),
-            jitter_mm: if n_terms > 0 {
-                (sq_t / n_terms as f64).sqrt()
-            } else {
-                0.0
-            },
-            jitter_deg: if n_terms > 0 {
-                (sq_r / n_terms as f64).sqrt()
-            } else {
-                0.0
-            },
+            jitter_mm,
+            jitter_deg,
             median_add_mm: median(add),
             fps: if total_ms > 0.0 {
                 n as f64 / (total_ms / 1000.0)

@@ -244,17 +244,18 @@ impl PreparedReference {
         masks: &MaskConfig,
     ) -> Self {
         let key = GeometryKey::of(points_obj, masks);
-        let computed;
+        let other_points;
         let geo = match view.geometry.get().filter(|g| g.key == key) {
             Some(g) => g,
-            None => {
-                computed = ViewGeometry::compute(view, points_obj, masks);
-                // the first preparation of a view keeps its geometry for the next ones (cache hits)
-                match view.geometry.set(computed.clone()) {
-                    Ok(()) => view.geometry.get().expect("just set"),
-                    Err(_) => &computed,
+            // the first preparation of a view keeps its geometry for the next ones (cache hits); a view that
+            // already keeps another point set's gets this one computed and handed back
+            None => match view.geometry.set(ViewGeometry::compute(view, points_obj, masks)) {
+                Ok(()) => view.geometry.get().expect("just set"),
+                Err(g) => {
+                    other_points = g;
+                    &other_points
                 }
-            }
+            },
         };
         let (visible, depth_ref, silhouette_distance) = (
             geo.visible.clone(),
