@@ -112,7 +112,7 @@ NERF_BIN   = $(RELEASE_BIN)
 NERF_BENCH_OBJECTS ?= 003_cracker_box 004_sugar_box 006_mustard_bottle 021_bleach_cleanser 035_power_drill
 NERF_BENCH_ARGS    ?= --reps 1
 
-.PHONY: nerf nerf-train nerf-eval bench-nerf
+.PHONY: nerf nerf-train nerf-eval nerf-points bench-nerf
 
 nerf: views nerf-train nerf-eval ## views + NeRF asset + held-out evaluation of $(OBJ) into $(NERF_DIR)/$(OBJ)
 
@@ -121,6 +121,9 @@ nerf-train: build-release ## train the NeRF asset of $(OBJ) from work/objects/$(
 
 nerf-eval: build-release ## evaluate $(NERF_DIR)/$(OBJ) on work/objects/$(OBJ)/views_test -> results/nerf.md
 	$(NERF_BIN) nerf eval --asset $(NERF_DIR)/$(OBJ) --views work/objects/$(OBJ)/views_test --results results/nerf.md
+
+nerf-points: build-release ## re-select the surface points of $(NERF_DIR)/$(OBJ) from its views with the current code (keeps the NeRF)
+	$(NERF_BIN) nerf points --asset $(NERF_DIR)/$(OBJ) --views work/objects/$(OBJ)/views
 
 bench-nerf: build-release ## NeRF benchmarks (medians): box training time to quality; per asset in $(NERF_DIR): load, baked crop render
 	$(NERF_BIN) nerf bench $(NERF_BENCH_ARGS)

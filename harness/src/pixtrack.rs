@@ -95,13 +95,18 @@ pub struct PixTrackConfig {
     pub point_voxel_fraction: f64,
     /// Texture downsampling factor at load (the 4096² YCB textures alias at tracking scale).
     pub texture_downsample: u32,
-    /// Feature pyramid strides, coarse to fine (default `[4, 2, 1]`; `align.query_roi_margin` is raised to cover
-    /// the coarsest level's support, [`roi_margin_for`]). `[8, 4, 2, 1]` was measured on main (14 Dec,
-    /// `results/basin_notes.md`): it lifts real 0050/000629 RGB-D at 2 cm / 5° from 97 / 100 / 70 % to 93 / 100 / 87 %
-    /// (cracker / mustard / drill) but makes RGB *tracking* worse over 600 frames (mustard 2 → 51 relocalisations,
-    /// cracker 29 → 45), so it is not the default.
+    /// Feature pyramid strides of RGB tracking, coarse to fine (default `[4, 2, 1]`; `align.query_roi_margin` is
+    /// raised to cover the coarsest level's support, [`roi_margin_for`]). `[8, 4, 2, 1]` widens the RGB basin on
+    /// the real frames but makes RGB *tracking* worse over 600 frames (measured on main, 14 Dec,
+    /// `results/basin_notes.md`: mustard 2 → 51 relocalisations, cracker 29 → 45), so RGB keeps `[4, 2, 1]`.
     #[serde(default = "default_strides")]
     pub strides: Vec<u32>,
+    /// Feature pyramid of RGB-D tracking; `None` uses [`Self::strides`] (what configs written before this field
+    /// read as). Default `[8, 4, 2, 1]`: on the real 0050/000629 at 2 cm / 5° it lifts the drill from 73 to 83 %
+    /// (cracker 97 %, mustard 100 % either way), and over the 600-frame twin tracks it leaves RGB-D ADD < 15 %
+    /// unchanged (AUC within 0.003), measured in `results/basin_notes.md`.
+    #[serde(default)]
+    pub strides_rgbd: Option<Vec<u32>>,
     /// Rendered template or static keyframe as the reference.
     #[serde(default)]
     pub reference: ReferenceSource,
@@ -109,6 +114,21 @@ pub struct PixTrackConfig {
     /// [`ReferenceSource::StaticKeyframe`].
     #[serde(default = "default_keyframes_subdir")]
     pub keyframes_subdir: String,
+}
+
+impl PixTrackConfig {
+    /// The feature pyramid (coarse to fine) used in `mode`.
+    pub fn strides_for(&self, mode: Mode) -> &[u32] {
+        match (mode, &self.strides_rgbd) {
+            (Mode::Rgbd, Some(s)) => s,
+            _ => &self.strides,
+        }
+    }
+    /// Sets one pyramid for both modes (what `--strides` does).
+    pub fn set_strides(&mut self, strides: Vec<u32>) {
+        self.strides = strides;
+        self.strides_rgbd = None;
+    }
 }
 
 impl Default for PixTrackConfig {
@@ -120,6 +140,7 @@ impl Default for PixTrackConfig {
             cache: Some(CacheConfig::default()),
             features: Features::Gradient,
             strides: default_strides(),
+            strides_rgbd: Some(vec![8, 4, 2, 1]),
             point_voxel_fraction: 1.0 / 50.0,
             texture_downsample: 4,
             reference: ReferenceSource::Render,
@@ -341,7 +362,15 @@ impl PixTrackMethod {
             let points = kf.points(diameter * cfg.point_voxel_fraction, 2);
             return Ok(PixTrack::new(TemplateRenderer::Keyframes(kf), points, cfg, mode));
         }
-        let (inner, points): (TemplateRenderer, Vec<Point3<f64>>) = match cfg.template {
+        let (inner, points) = self.template(object, cfg)?;
+        Ok(PixTrack::new(inner, points, cfg, mode))
+    }
+
+    /// The template renderer of `object` under `cfg.template`, with its alignment points (object frame): the NeRF
+    /// asset's points for the NeRF, one mesh vertex per voxel of `cfg.point_voxel_fraction` of the diameter for the
+    /// mesh.
+    pub fn template(&self, object: &str, cfg: &PixTrackConfig) -> Result<(TemplateRenderer, Vec<Point3<f64>>)> {
+        Ok(match cfg.template {
             Template::Nerf => {
                 let (grid, points) = self.nerf(object)?;
                 (TemplateRenderer::Nerf(BakedGridRenderer::new(grid, &points, 8)), points)
@@ -367,8 +396,7 @@ impl PixTrackMethod {
                 let points = renderer.surface_points(diameter * cfg.point_voxel_fraction);
                 (TemplateRenderer::Mesh(renderer), points)
             }
-        };
-        Ok(PixTrack::new(inner, points, cfg, mode))
+        })
     }
 }
 
@@ -376,12 +404,13 @@ impl PixTrack {
     /// A tracker rendering `template`, aligning at `points` (object frame), configured by `cfg` for `mode`.
     pub fn new(template: TemplateRenderer, points: Vec<Point3<f64>>, cfg: &PixTrackConfig, mode: Mode) -> Self {
         let renderer_kind = matches!(template, TemplateRenderer::Keyframes(_));
+        let strides = cfg.strides_for(mode).to_vec();
         let extractor: Box<dyn FeatureExtractor> = match cfg.features {
             Features::Gradient => Box::new(GradientExtractor::new(GradientConfig {
-                strides: cfg.strides.clone(),
+                strides: strides.clone(),
                 ..GradientConfig::default()
             })),
-            Features::Rgb => Box::new(RgbExtractor::new(cfg.strides.clone())),
+            Features::Rgb => Box::new(RgbExtractor::new(strides.clone())),
         };
         let (renderer, cached): (Arc<dyn ReferenceRenderer>, _) = match &cfg.cache {
             Some(c) => {
@@ -394,7 +423,7 @@ impl PixTrack {
         if mode == Mode::Rgb {
             align.depth.enabled = false;
         }
-        align.query_roi_margin = roi_margin_for(align.query_roi_margin, &cfg.strides);
+        align.query_roi_margin = roi_margin_for(align.query_roi_margin, &strides);
         let roi_from_pose = match renderer_kind {
             true => align.query_roi_margin.take(),
             false => None,
@@ -413,6 +442,11 @@ impl PixTrack {
 }
 
 impl PixTrack {
+    /// The reference renderer (the reference cache in front of the template when the cache is on).
+    pub fn renderer(&self) -> &dyn ReferenceRenderer {
+        self.renderer.as_ref()
+    }
+
     /// The frame as the optimiser sees it (features are extracted per object inside `refine`, over the reference
     /// crop + `query_roi_margin`, unless that is off).
     pub fn query(&self, frame: &Frame) -> QueryFrame {
@@ -552,8 +586,15 @@ mod tests {
         let mut v = serde_json::to_value(PixTrackConfig::default()).unwrap();
         assert_eq!(v["strides"], serde_json::json!([4, 2, 1]));
         v.as_object_mut().unwrap().remove("strides");
-        let back: PixTrackConfig = serde_json::from_value(v).unwrap();
+        let back: PixTrackConfig = serde_json::from_value(v.clone()).unwrap();
         assert_eq!(back.strides, vec![4, 2, 1]);
+        // Before `strides_rgbd`, one pyramid served both modes.
+        assert_eq!(v["strides_rgbd"], serde_json::json!([8, 4, 2, 1]));
+        v.as_object_mut().unwrap().remove("strides_rgbd");
+        let old: PixTrackConfig = serde_json::from_value(v).unwrap();
+        assert_eq!(old.strides_for(Mode::Rgbd), &[4, 2, 1]);
+        assert_eq!(PixTrackConfig::default().strides_for(Mode::Rgbd), &[8, 4, 2, 1]);
+        assert_eq!(PixTrackConfig::default().strides_for(Mode::Rgb), &[4, 2, 1]);
     }
 
     #[test]

@@ -155,21 +155,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .progress_chars("=> "),
     );
     let done = || bar.inc(1);
-    let align = args.tuning.align()?;
-    let features = args.tuning.features()?;
-    let strides = args.tuning.strides()?;
+    let mut base = PixTrackConfig {
+        assets: args.assets.clone(),
+        cache: None,
+        ..Default::default()
+    };
+    args.tuning.apply(&mut base)?;
     let method = |t: Template| {
         PixTrackMethod::new(
             root.models_dir(),
             model_frames.clone(),
             PixTrackConfig {
                 template: t,
-                assets: args.assets.clone(),
-                cache: None,
-                align: align.clone(),
-                features,
-                strides: strides.clone(),
-                ..Default::default()
+                ..base.clone()
             },
         )
     };

@@ -93,9 +93,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         assets: args.assets.clone(),
         ..Default::default()
     };
-    base.features = args.tuning.features()?;
-    base.strides = args.tuning.strides()?;
-    base.align = args.tuning.align()?;
+    args.tuning.apply(&mut base)?;
     if let Some(j) = &args.cache_config {
         base.cache = Some(serde_json::from_str(j).with_context(|| format!("--cache-config {j}"))?);
     }

@@ -46,6 +46,10 @@ pub struct Args {
     /// no-robust, mesh-template, static-keyframe. The method is recorded as `pixtrack+<ablation>…`.
     #[arg(long, value_delimiter = ',')]
     pub ablation: Vec<String>,
+    /// Feature pyramid strides of the pixtrack method, coarse to fine, comma-separated (e.g. 8,4,2,1). Default:
+    /// the method's pyramid for --mode (PixTrackConfig `strides`, `strides_rgbd`); recorded in method.json.
+    #[arg(long)]
+    pub strides: Option<String>,
     /// Python interpreter of the icp / pnp worker (the project's venv, made by `make setup`).
     #[arg(long, default_value = ".venv/bin/python")]
     pub python: PathBuf,
@@ -208,6 +212,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 TemplateArg::Mesh => harness::pixtrack::Template::Mesh,
             };
             method_cfg.assets = args.assets.clone();
+            if let Some(s) = &args.strides {
+                method_cfg.set_strides(super::tuning::parse_strides(s)?);
+            }
             if args.method == "keyframes" {
                 harness::pixtrack::Ablation::StaticKeyframe.apply(&mut method_cfg);
             }

@@ -31,6 +31,25 @@ enum Sub {
     Bench(BenchArgs),
     /// Re-bake an asset's grid from its hash-grid NeRF with the current baking code (keeps the points).
     Rebake(RebakeArgs),
+    /// Re-select an asset's surface points from its training views with the current code (keeps its NeRF and
+    /// baked grid); e.g. to lift them with the views' depth instead of the NeRF's
+    Points(PointsArgs),
+}
+
+#[derive(clap::Args)]
+struct PointsArgs {
+    /// Asset folder written by `pixtrack nerf train`.
+    #[arg(long)]
+    asset: PathBuf,
+    /// The training views folder the asset was trained on.
+    #[arg(long)]
+    views: PathBuf,
+    /// Number of surface points to keep (default: the asset's count).
+    #[arg(long)]
+    n_points: Option<usize>,
+    /// Lift with the NeRF's rendered depth even where the views have depth (the behaviour before 14 Dec).
+    #[arg(long)]
+    nerf_depth: bool,
 }
 
 #[derive(clap::Args)]
@@ -110,6 +129,7 @@ pub fn run(args: Args) -> Result<()> {
         Sub::Eval(a) => eval(a),
         Sub::Bench(a) => bench(a),
         Sub::Rebake(a) => rebake(a),
+        Sub::Points(a) => repoint(a),
     }
 }
 
@@ -128,6 +148,39 @@ fn rebake(a: RebakeArgs) -> Result<()> {
         "{}: re-baked {} bricks in {:.1} s",
         asset.manifest.object,
         asset.baked.n_bricks(),
+        t.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+fn repoint(a: PointsArgs) -> Result<()> {
+    let mut asset = ObjectAsset::load(&a.asset)?;
+    let set = datasets::views::ViewSet::open(&a.views)?;
+    if set.meta.object != asset.manifest.object {
+        bail!(
+            "{}: views of {}, but the asset {} is {}",
+            a.views.display(),
+            set.meta.object,
+            a.asset.display(),
+            asset.manifest.object
+        );
+    }
+    let t = Instant::now();
+    let views = load_views(&set, &spaced(set.len(), 0))?;
+    let pcfg = PointsConfig {
+        n_points: a.n_points.unwrap_or(asset.points.points.len()),
+        lift_with_view_depth: !a.nerf_depth,
+        ..PointsConfig::default()
+    };
+    asset.points = select_points(&asset.baked, &views, &pcfg);
+    asset.manifest.points_config = pcfg;
+    asset.manifest.diameter_m = asset.points.diameter();
+    asset.save(&a.asset)?;
+    println!(
+        "{}: {} surface points from {} views in {:.1} s",
+        asset.manifest.object,
+        asset.points.points.len(),
+        views.len(),
         t.elapsed().as_secs_f64()
     );
     Ok(())

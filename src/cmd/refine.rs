@@ -131,9 +131,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         assets: args.assets.clone(),
         ..Default::default()
     };
-    cfg.features = args.tuning.features()?;
-    cfg.strides = args.tuning.strides()?;
-    cfg.align = args.tuning.align()?;
+    args.tuning.apply(&mut cfg)?;
     let method = PixTrackMethod::new(root.models_dir(), frames, cfg);
     let tracker = method.tracker(&args.object, mode)?;
     let (points, diameter) = method.model(&args.object)?;

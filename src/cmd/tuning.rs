@@ -9,10 +9,11 @@ pub struct TuningArgs {
     /// Query/reference features: gradient (the illumination-robust default) or rgb (raw colour, ablation).
     #[arg(long, default_value = "gradient")]
     pub features: String,
-    /// Feature pyramid strides, coarse to fine, comma-separated (e.g. 8,4,2,1 adds a coarser level, measured in
-    /// results/basin_notes.md; the query region-of-interest margin grows to 12 px of the coarsest level).
-    #[arg(long, default_value = "4,2,1")]
-    pub strides: String,
+    /// Feature pyramid strides, coarse to fine, comma-separated, for both modes (e.g. 8,4,2,1 adds a coarser
+    /// level, measured in results/basin_notes.md; the query region-of-interest margin grows to 12 px of the
+    /// coarsest level). Default: the method's per-mode pyramid (PixTrackConfig strides / strides_rgbd).
+    #[arg(long)]
+    pub strides: Option<String>,
     /// Overrides of the alignment configuration as (partial) JSON, e.g. `{"passes": 3, "masks":
     /// {"silhouette_margin": 0}}`; fields left out keep their defaults.
     #[arg(long)]
@@ -25,21 +26,18 @@ impl TuningArgs {
         serde_json::from_value(serde_json::Value::String(self.features.clone()))
             .with_context(|| format!("--features {}: gradient or rgb", self.features))
     }
-    /// The `--strides` list: positive, strictly decreasing (coarse to fine).
-    pub fn strides(&self) -> anyhow::Result<Vec<u32>> {
-        let v: Vec<u32> = self
-            .strides
-            .split(',')
-            .map(|x| x.trim().parse::<u32>())
-            .collect::<Result<_, _>>()
-            .with_context(|| format!("--strides {}: comma-separated integers", self.strides))?;
-        if v.is_empty() || v.contains(&0) || v.windows(2).any(|w| w[0] <= w[1]) {
-            anyhow::bail!(
-                "--strides {}: positive and decreasing, coarse to fine (e.g. 8,4,2,1)",
-                self.strides
-            );
+    /// The `--strides` list, if given.
+    pub fn strides(&self) -> anyhow::Result<Option<Vec<u32>>> {
+        self.strides.as_deref().map(parse_strides).transpose()
+    }
+    /// Applies `--features`, `--strides` (when given) and `--align` to `cfg`.
+    pub fn apply(&self, cfg: &mut harness::pixtrack::PixTrackConfig) -> anyhow::Result<()> {
+        cfg.features = self.features()?;
+        if let Some(s) = self.strides()? {
+            cfg.set_strides(s);
         }
-        Ok(v)
+        cfg.align = self.align()?;
+        Ok(())
     }
     /// The alignment configuration: the defaults with `--align` applied.
     pub fn align(&self) -> anyhow::Result<tracker::align::AlignConfig> {
@@ -50,24 +48,53 @@ impl TuningArgs {
     }
 }
 
+/// A `--strides` list: comma-separated, positive, strictly decreasing (coarse to fine).
+pub fn parse_strides(text: &str) -> anyhow::Result<Vec<u32>> {
+    let v: Vec<u32> = text
+        .split(',')
+        .map(|x| x.trim().parse::<u32>())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("--strides {text}: comma-separated integers"))?;
+    if v.is_empty() || v.contains(&0) || v.windows(2).any(|w| w[0] <= w[1]) {
+        anyhow::bail!("--strides {text}: positive and decreasing, coarse to fine (e.g. 8,4,2,1)");
+    }
+    Ok(v)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn args(strides: &str) -> TuningArgs {
+    fn args(strides: Option<&str>) -> TuningArgs {
         TuningArgs {
             features: "gradient".into(),
-            strides: strides.into(),
+            strides: strides.map(Into::into),
             align: None,
         }
     }
 
     #[test]
     fn strides_parse_coarse_to_fine_only() {
-        assert_eq!(args("8,4,2,1").strides().unwrap(), vec![8, 4, 2, 1]);
-        assert_eq!(args("4, 2, 1").strides().unwrap(), vec![4, 2, 1]);
+        assert_eq!(args(Some("8,4,2,1")).strides().unwrap(), Some(vec![8, 4, 2, 1]));
+        assert_eq!(args(Some("4, 2, 1")).strides().unwrap(), Some(vec![4, 2, 1]));
         for bad in ["1,2,4", "4,4,1", "4,0", "", "a,b"] {
-            assert!(args(bad).strides().is_err(), "{bad:?} accepted");
+            assert!(args(Some(bad)).strides().is_err(), "{bad:?} accepted");
         }
+    }
+
+    #[test]
+    fn strides_flag_sets_both_modes_and_its_absence_keeps_the_per_mode_default() {
+        use harness::pixtrack::PixTrackConfig;
+        use harness::run::Mode;
+        let mut cfg = PixTrackConfig {
+            strides_rgbd: Some(vec![8, 4, 2, 1]),
+            ..Default::default()
+        };
+        args(None).apply(&mut cfg).unwrap();
+        assert_eq!(cfg.strides_for(Mode::Rgb), &[4, 2, 1]);
+        assert_eq!(cfg.strides_for(Mode::Rgbd), &[8, 4, 2, 1]);
+        args(Some("2,1")).apply(&mut cfg).unwrap();
+        assert_eq!(cfg.strides_for(Mode::Rgb), &[2, 1]);
+        assert_eq!(cfg.strides_for(Mode::Rgbd), &[2, 1]);
     }
 }

@@ -3,9 +3,13 @@
 //! ## Contract
 //! For each training view, the baked grid renders the mask box; a pixel is a candidate when its opacity is at
 //! least `min_opacity` and the training image's luma gradient (central differences, `[0,1]` units per pixel)
-//! is at least `min_gradient`. It is lifted to `p_obj = T_cam_obj⁻¹ · backproject(u, v, Z)` with the rendered
-//! z-depth `Z`, and kept only when the grid's opacity over one step there, `1 − exp(−σ(p)δ)`, reaches
-//! `min_surface_alpha` (the density confirms a surface). Candidates are de-duplicated on a voxel grid of edge
+//! is at least `min_gradient`. It is lifted to `p_obj = T_cam_obj⁻¹ · backproject(u, v, Z)`: `Z` is the training
+//! view's own depth when the view has one (`lift_with_view_depth`; the pixel is dropped when that depth is missing
+//! or more than `max_view_depth_gap_m` from the NeRF's), else the NeRF's rendered z-depth. The NeRF's mean
+//! termination depth lies behind the surface (measured on 004_sugar_box: points lifted with it sat 0.3 mm inside
+//! the mesh, median, 1.0 mm at p10, and RGB-D tracking inherited that as a 0.5 mm, 0.2° bias); the views' depth is
+//! the renderer's exact surface. A point is kept only when the grid's opacity over one step at the NeRF-lifted
+//! depth, `1 − exp(−σ(p)δ)`, reaches `min_surface_alpha` (the density confirms a surface). Candidates are de-duplicated on a voxel grid of edge
 //! `voxel_m` (the best-textured per voxel, ties to the first), then `n_points` are chosen by farthest-point
 //! sampling (seeded with the best-textured point), so that they spread over the surface; when too few textured
 //! voxels exist the rest are filled from untextured surface voxels, again by farthest-point sampling. Normals are
@@ -36,6 +40,21 @@ pub struct PointsConfig {
     pub max_depth_std_m: f64,
     /// De-duplication voxel edge, metres.
     pub voxel_m: f64,
+    /// Lift with the training view's depth where the view has one (else the NeRF's rendered depth).
+    #[serde(default = "lift_with_view_depth_default")]
+    pub lift_with_view_depth: bool,
+    /// Largest disagreement between a view's depth and the NeRF's rendered depth of a lifted pixel, metres.
+    #[serde(default = "max_view_depth_gap_default")]
+    pub max_view_depth_gap_m: f64,
+}
+
+/// Manifests written before the field lifted with the NeRF's depth.
+fn lift_with_view_depth_default() -> bool {
+    false
+}
+
+fn max_view_depth_gap_default() -> f64 {
+    0.003
 }
 
 impl Default for PointsConfig {
@@ -47,6 +66,8 @@ impl Default for PointsConfig {
             min_surface_alpha: 0.05,
             max_depth_std_m: 0.001,
             voxel_m: 0.002,
+            lift_with_view_depth: true,
+            max_view_depth_gap_m: max_view_depth_gap_default(),
         }
     }
 }
@@ -108,13 +129,22 @@ pub fn select_points(grid: &BakedGrid, views: &[TrainView], cfg: &PointsConfig) 
                 let gx = 0.5 * (luma(x + 1, y) - luma(x - 1, y));
                 let gy = 0.5 * (luma(x, y + 1) - luma(x, y - 1));
                 let score = (gx * gx + gy * gy).sqrt();
-                let p_cam = v.k.backproject(x as f64, y as f64, z);
-                let p: Point3<f64> = inv * p_cam;
+                let p: Point3<f64> = inv * v.k.backproject(x as f64, y as f64, z);
                 let xu = grid.cube.to_unit([p.x, p.y, p.z]).map(|c| c as f32);
                 let (sigma, _) = grid.query(&xu, &mut ());
                 if 1.0 - (-sigma * step).exp() < cfg.min_surface_alpha {
                     continue;
                 }
+                let p = match (&v.depth, cfg.lift_with_view_depth) {
+                    (Some(d), true) => {
+                        let zv = d[y * w + x] as f64;
+                        if !(zv > 0.0 && (zv - z).abs() <= cfg.max_view_depth_gap_m) {
+                            continue;
+                        }
+                        inv * v.k.backproject(x as f64, y as f64, zv)
+                    }
+                    _ => p,
+                };
                 out.push(([p.x, p.y, p.z], score));
             }
             out

@@ -558,6 +558,36 @@ mod tests {
             p90 < 0.0015 && max < 0.003,
             "points too far off the box: p90 {p90} m, max {max} m"
         );
+        // Lifted with the views' exact depth, the points sit on the surface; with the NeRF's mean termination
+        // depth they sit farther off (behind it along the view rays).
+        let off_median = |pts: &crate::nerf::ObjectPoints| {
+            let mut d: Vec<f64> = pts
+                .points
+                .iter()
+                .map(|p| (0..3).map(|a| (p[a].abs() - h[a]).abs()).fold(f64::INFINITY, f64::min))
+                .collect();
+            d.sort_by(|a, b| a.total_cmp(b));
+            d[d.len() / 2]
+        };
+        let nerf_lifted = crate::nerf::points::select_points(
+            &baked,
+            &train_views,
+            &PointsConfig {
+                lift_with_view_depth: false,
+                ..cfg
+            },
+        );
+        let (with_view, with_nerf) = (off_median(&pts), off_median(&nerf_lifted));
+        eprintln!(
+            "box points off-surface median: {:.3} mm lifted with the views' depth, {:.3} mm with the NeRF's",
+            1e3 * with_view,
+            1e3 * with_nerf
+        );
+        assert!(with_view < 2e-4, "view-depth points {with_view} m off the box (median)");
+        assert!(
+            with_view < with_nerf,
+            "view depth {with_view} m not closer than NeRF depth {with_nerf} m"
+        );
         for (p, n) in pts.points.iter().zip(&pts.normals) {
             assert!(
                 (0..3).all(|a| p[a].abs() <= h[a] + 0.003),
