@@ -80,6 +80,7 @@ fn default_keyframes_subdir() -> String {
 
 /// Configuration of the method (written next to every result).
 #[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PixTrackConfig {
     /// Reference template.
     pub template: Template,
@@ -107,6 +108,11 @@ pub struct PixTrackConfig {
     /// unchanged (AUC within 0.003), measured in `results/basin_notes.md`.
     #[serde(default)]
     pub strides_rgbd: Option<Vec<u32>>,
+    /// Motion model of the starting pose of each frame: 0 starts at the previous estimate (the paper's method);
+    /// `v` > 0 starts at the previous estimate moved by `v` times the last frame-to-frame motion (constant
+    /// velocity for 1), rotation and translation scaled separately (`Δ = T_{t−1}·T_{t−2}⁻¹`, camera frame).
+    #[serde(default)]
+    pub velocity_factor: f64,
     /// Rendered template or static keyframe as the reference.
     #[serde(default)]
     pub reference: ReferenceSource,
@@ -141,6 +147,7 @@ impl Default for PixTrackConfig {
             features: Features::Gradient,
             strides: default_strides(),
             strides_rgbd: Some(vec![8, 4, 2, 1]),
+            velocity_factor: 0.0,
             point_voxel_fraction: 1.0 / 50.0,
             texture_downsample: 4,
             reference: ReferenceSource::Render,
@@ -209,6 +216,10 @@ pub struct PixTrack {
     extractor: Box<dyn FeatureExtractor>,
     align: AlignConfig,
     pose: Pose,
+    /// The estimate of the frame before `pose` (none after a reset or a failed refinement).
+    previous: Option<Pose>,
+    /// [`PixTrackConfig::velocity_factor`].
+    velocity_factor: f64,
     mode: Mode,
     /// Static keyframes: query features over the points' footprint at the previous estimate grown by this many
     /// pixels (the reference's crop lies in the keyframe's image, so `query_roi_margin` cannot place it).
@@ -435,6 +446,8 @@ impl PixTrack {
             extractor,
             align,
             pose: Pose::identity(),
+            previous: None,
+            velocity_factor: cfg.velocity_factor,
             mode,
             roi_from_pose,
         }
@@ -527,9 +540,19 @@ impl PixTrack {
     }
 }
 
+/// `current` moved on by `factor` times the motion from `previous` to `current` (camera frame): rotation by
+/// `factor` times the rotation vector of `Δ = current·previous⁻¹`, translation by `factor` times its translation.
+pub fn predict(previous: &Pose, current: &Pose, factor: f64) -> Pose {
+    let delta = current * previous.inverse();
+    let r = nalgebra::Rotation3::from_scaled_axis(delta.rotation.scaled_axis() * factor);
+    let step = Pose::from_parts(nalgebra::Translation3::from(delta.translation.vector * factor), r);
+    step * current
+}
+
 impl TrackStep<Frame> for PixTrack {
     fn reset(&mut self, t_cam_obj: &Pose) {
         self.pose = *t_cam_obj;
+        self.previous = None;
     }
 
     fn step(&mut self, frame: &Frame) -> (Pose, StepInfo) {
@@ -541,8 +564,13 @@ impl TrackStep<Frame> for PixTrack {
             ms_query_features: query.extract_seconds * 1000.0,
             ..Default::default()
         };
-        match self.refine_from(&query, &self.pose.clone()) {
+        let start = match self.previous {
+            Some(prev) if self.velocity_factor > 0.0 => predict(&prev, &self.pose, self.velocity_factor),
+            _ => self.pose,
+        };
+        match self.refine_from(&query, &start) {
             Ok(rep) => {
+                self.previous = Some(self.pose);
                 self.pose = rep.pose;
                 info.iterations = rep
                     .passes
@@ -556,7 +584,10 @@ impl TrackStep<Frame> for PixTrack {
                 info.ms_features = rep.prepare_seconds * 1000.0 + query.extract_seconds * 1000.0;
                 info.ms_optimize = rep.align_seconds * 1000.0;
             }
-            Err(e) => tracing::debug!("frame {}: refine failed, keeping the previous pose: {e}", frame.frame),
+            Err(e) => {
+                tracing::debug!("frame {}: refine failed, keeping the previous pose: {e}", frame.frame);
+                self.previous = None;
+            }
         }
         // a hit: this frame rendered nothing (every pass was served from the cache)
         info.cache_hit = misses_before.is_some_and(|m| self.cached.as_ref().is_some_and(|c| c.stats().misses == m));
@@ -579,6 +610,32 @@ mod tests {
         assert_eq!(roi_margin_for(Some(48), &[8, 4, 2, 1]), Some(96));
         assert_eq!(roi_margin_for(Some(200), &[8, 4, 2, 1]), Some(200));
         assert_eq!(roi_margin_for(None, &[8, 4, 2, 1]), None);
+    }
+
+    #[test]
+    fn prediction_extrapolates_a_constant_motion_and_factor_zero_keeps_the_pose() {
+        let step = Pose::from_parts(
+            nalgebra::Translation3::new(0.004, -0.002, 0.01),
+            nalgebra::Rotation3::from_scaled_axis(nalgebra::Vector3::new(0.01, -0.02, 0.005)),
+        );
+        let t0 = Pose::from_parts(
+            nalgebra::Translation3::new(0.1, 0.05, 0.8),
+            nalgebra::Rotation3::from_euler_angles(0.3, -0.2, 1.0),
+        );
+        let (t1, t2) = (step * t0, step * step * t0);
+        let p = predict(&t0, &t1, 1.0);
+        assert!((p.translation.vector - t2.translation.vector).norm() < 1e-12);
+        assert!(p.rotation.rotation_to(&t2.rotation).angle() < 1e-12);
+        let same = predict(&t0, &t1, 0.0);
+        assert!((same.translation.vector - t1.translation.vector).norm() < 1e-12);
+        assert!(same.rotation.rotation_to(&t1.rotation).angle() < 1e-12);
+        let half = predict(&t0, &t1, 0.5);
+        let moved = (half.translation.vector - t1.translation.vector).norm();
+        let full = (t2.translation.vector - t1.translation.vector).norm();
+        assert!(
+            moved > 0.3 * full && moved < 0.7 * full,
+            "half a step moved {moved} of {full}"
+        );
     }
 
     #[test]
