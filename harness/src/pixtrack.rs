@@ -108,6 +108,9 @@ pub struct PixTrackConfig {
     /// unchanged (AUC within 0.003), measured in `results/basin_notes.md`.
     #[serde(default)]
     pub strides_rgbd: Option<Vec<u32>>,
+    /// Settings of the gradient extractor other than its pyramid (`None` keeps `GradientConfig`'s default).
+    #[serde(default)]
+    pub gradient: GradientOverrides,
     /// Motion model of the starting pose of each frame: 0 starts at the previous estimate (the paper's method);
     /// `v` > 0 starts at the previous estimate moved by `v` times the last frame-to-frame motion (constant
     /// velocity for 1), rotation and translation scaled separately (`Δ = T_{t−1}·T_{t−2}⁻¹`, camera frame).
@@ -120,6 +123,32 @@ pub struct PixTrackConfig {
     /// [`ReferenceSource::StaticKeyframe`].
     #[serde(default = "default_keyframes_subdir")]
     pub keyframes_subdir: String,
+}
+
+/// Overrides of the gradient extractor's settings ([`GradientConfig`]); unset fields keep its defaults.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GradientOverrides {
+    /// Pre-smoothing σ, level pixels.
+    pub sigma_pre: Option<f32>,
+    /// Local mean / variance window σ, level pixels.
+    pub sigma_window: Option<f32>,
+    /// Contrast floor ε.
+    pub contrast_floor: Option<f32>,
+}
+
+impl GradientOverrides {
+    /// The extractor configuration with pyramid `strides` and these overrides.
+    pub fn config(&self, strides: Vec<u32>) -> GradientConfig {
+        let d = GradientConfig::default();
+        GradientConfig {
+            strides,
+            sigma_pre: self.sigma_pre.unwrap_or(d.sigma_pre),
+            sigma_window: self.sigma_window.unwrap_or(d.sigma_window),
+            contrast_floor: self.contrast_floor.unwrap_or(d.contrast_floor),
+            ..d
+        }
+    }
 }
 
 impl PixTrackConfig {
@@ -148,6 +177,7 @@ impl Default for PixTrackConfig {
             strides: default_strides(),
             strides_rgbd: Some(vec![8, 4, 2, 1]),
             velocity_factor: 0.0,
+            gradient: GradientOverrides::default(),
             point_voxel_fraction: 1.0 / 50.0,
             texture_downsample: 4,
             reference: ReferenceSource::Render,
@@ -417,10 +447,7 @@ impl PixTrack {
         let renderer_kind = matches!(template, TemplateRenderer::Keyframes(_));
         let strides = cfg.strides_for(mode).to_vec();
         let extractor: Box<dyn FeatureExtractor> = match cfg.features {
-            Features::Gradient => Box::new(GradientExtractor::new(GradientConfig {
-                strides: strides.clone(),
-                ..GradientConfig::default()
-            })),
+            Features::Gradient => Box::new(GradientExtractor::new(cfg.gradient.config(strides.clone()))),
             Features::Rgb => Box::new(RgbExtractor::new(strides.clone())),
         };
         let (renderer, cached): (Arc<dyn ReferenceRenderer>, _) = match &cfg.cache {
@@ -610,6 +637,20 @@ mod tests {
         assert_eq!(roi_margin_for(Some(48), &[8, 4, 2, 1]), Some(96));
         assert_eq!(roi_margin_for(Some(200), &[8, 4, 2, 1]), Some(200));
         assert_eq!(roi_margin_for(None, &[8, 4, 2, 1]), None);
+    }
+
+    #[test]
+    fn gradient_overrides_change_only_what_they_set() {
+        let d = GradientConfig::default();
+        let c = GradientOverrides::default().config(vec![2, 1]);
+        assert_eq!(
+            (c.strides.clone(), c.sigma_pre, c.sigma_window, c.contrast_floor),
+            (vec![2, 1], d.sigma_pre, d.sigma_window, d.contrast_floor)
+        );
+        let o: GradientOverrides = serde_json::from_str(r#"{"sigma_pre": 1.5}"#).unwrap();
+        let c = o.config(vec![4, 2, 1]);
+        assert_eq!((c.sigma_pre, c.sigma_window), (1.5, d.sigma_window));
+        assert!(serde_json::from_str::<GradientOverrides>(r#"{"sigma": 1.5}"#).is_err());
     }
 
     #[test]

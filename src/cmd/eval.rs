@@ -229,7 +229,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     .apply(&mut method_cfg);
             }
             if let Some(j) = &args.method_json {
-                method_cfg = merged_config(&method_cfg, j).with_context(|| format!("--method-json {j}"))?;
+                method_cfg =
+                    super::tuning::merged_config(&method_cfg, j).with_context(|| format!("--method-json {j}"))?;
             }
             std::fs::write(args.out.join("method.json"), serde_json::to_string_pretty(&method_cfg)?)?;
             let method = harness::pixtrack::PixTrackMethod::new(root.models_dir(), frames, method_cfg);
@@ -261,49 +262,4 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     eprintln!("{n} frames scored; {} rows in {}", records.len(), cfg.out_csv.display());
     print!("{}", harness::table::detail_table_md(&summaries));
     Ok(())
-}
-
-/// `base` with the fields of the JSON object `over` merged in (objects field by field, anything else replaced);
-/// unknown fields are refused where the configuration refuses them.
-fn merged_config(
-    base: &harness::pixtrack::PixTrackConfig,
-    over: &str,
-) -> anyhow::Result<harness::pixtrack::PixTrackConfig> {
-    fn merge(a: &mut serde_json::Value, b: &serde_json::Value) {
-        match (a, b) {
-            (serde_json::Value::Object(a), serde_json::Value::Object(b)) => {
-                for (k, v) in b {
-                    merge(a.entry(k.clone()).or_insert(serde_json::Value::Null), v);
-                }
-            }
-            (a, b) => *a = b.clone(),
-        }
-    }
-    let over: serde_json::Value = serde_json::from_str(over).context("not JSON")?;
-    if !over.is_object() {
-        bail!("not a JSON object");
-    }
-    let mut v = serde_json::to_value(base)?;
-    merge(&mut v, &over);
-    Ok(serde_json::from_value(v)?)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use harness::pixtrack::PixTrackConfig;
-
-    #[test]
-    fn method_json_merges_field_by_field_and_refuses_bad_input() {
-        let base = PixTrackConfig::default();
-        let m = merged_config(&base, r#"{"velocity_factor": 0.5, "align": {"passes": 3}}"#).unwrap();
-        assert_eq!(m.velocity_factor, 0.5);
-        assert_eq!(m.align.passes, 3);
-        assert_eq!(m.align.depth, base.align.depth, "sibling fields keep their values");
-        assert_eq!(m.strides, base.strides);
-        assert!(merged_config(&base, "[1]").is_err());
-        assert!(merged_config(&base, "{").is_err());
-        assert!(merged_config(&base, r#"{"align": {"no_such_field": 1}}"#).is_err());
-        assert!(merged_config(&base, r#"{"velocity_factor": "fast"}"#).is_err());
-    }
 }

@@ -1,4 +1,5 @@
-//! `--features` and `--align`: the alignment settings that `pixtrack refine` and `pixtrack basin` share
+//! `--features`, `--strides`, `--align` and `--method-json`: the method settings that `pixtrack refine`, `basin` and
+//! `bench-track` share
 //! (flattened into both commands' arguments), parsed with the error naming the flag.
 
 use anyhow::Context;
@@ -18,6 +19,10 @@ pub struct TuningArgs {
     /// {"silhouette_margin": 0}}`; fields left out keep their defaults.
     #[arg(long)]
     pub align: Option<String>,
+    /// Overrides of the method's configuration as (partial) JSON, merged field by field last, e.g.
+    /// `{"gradient": {"sigma_pre": 1.5}}` (fields of harness::pixtrack::PixTrackConfig; unknown fields refused).
+    #[arg(long)]
+    pub method_json: Option<String>,
 }
 
 impl TuningArgs {
@@ -37,6 +42,9 @@ impl TuningArgs {
             cfg.set_strides(s);
         }
         cfg.align = self.align()?;
+        if let Some(j) = &self.method_json {
+            *cfg = merged_config(cfg, j).with_context(|| format!("--method-json {j}"))?;
+        }
         Ok(())
     }
     /// The alignment configuration: the defaults with `--align` applied.
@@ -46,6 +54,31 @@ impl TuningArgs {
             None => Ok(Default::default()),
         }
     }
+}
+
+/// `base` with the fields of the JSON object `over` merged in (objects field by field, anything else replaced);
+/// unknown fields are refused where the configuration refuses them.
+pub fn merged_config(
+    base: &harness::pixtrack::PixTrackConfig,
+    over: &str,
+) -> anyhow::Result<harness::pixtrack::PixTrackConfig> {
+    fn merge(a: &mut serde_json::Value, b: &serde_json::Value) {
+        match (a, b) {
+            (serde_json::Value::Object(a), serde_json::Value::Object(b)) => {
+                for (k, v) in b {
+                    merge(a.entry(k.clone()).or_insert(serde_json::Value::Null), v);
+                }
+            }
+            (a, b) => *a = b.clone(),
+        }
+    }
+    let over: serde_json::Value = serde_json::from_str(over).context("not JSON")?;
+    if !over.is_object() {
+        anyhow::bail!("not a JSON object");
+    }
+    let mut v = serde_json::to_value(base)?;
+    merge(&mut v, &over);
+    Ok(serde_json::from_value(v)?)
 }
 
 /// A `--strides` list: comma-separated, positive, strictly decreasing (coarse to fine).
@@ -70,6 +103,7 @@ mod tests {
             features: "gradient".into(),
             strides: strides.map(Into::into),
             align: None,
+            method_json: None,
         }
     }
 
@@ -96,5 +130,20 @@ mod tests {
         args(Some("2,1")).apply(&mut cfg).unwrap();
         assert_eq!(cfg.strides_for(Mode::Rgb), &[2, 1]);
         assert_eq!(cfg.strides_for(Mode::Rgbd), &[2, 1]);
+    }
+
+    #[test]
+    fn method_json_merges_field_by_field_and_refuses_bad_input() {
+        use harness::pixtrack::PixTrackConfig;
+        let base = PixTrackConfig::default();
+        let m = merged_config(&base, r#"{"velocity_factor": 0.5, "align": {"passes": 3}}"#).unwrap();
+        assert_eq!(m.velocity_factor, 0.5);
+        assert_eq!(m.align.passes, 3);
+        assert_eq!(m.align.depth, base.align.depth, "sibling fields keep their values");
+        assert_eq!(m.strides, base.strides);
+        assert!(merged_config(&base, "[1]").is_err());
+        assert!(merged_config(&base, "{").is_err());
+        assert!(merged_config(&base, r#"{"align": {"no_such_field": 1}}"#).is_err());
+        assert!(merged_config(&base, r#"{"velocity_factor": "fast"}"#).is_err());
     }
 }
