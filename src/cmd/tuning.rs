@@ -1,6 +1,6 @@
 //! `--features`, `--strides`, `--align` and `--method-json`: the method settings that `pixtrack refine`, `basin` and
 //! `bench-track` share
-//! (flattened into both commands' arguments), parsed with the error naming the flag.
+//! (flattened into their arguments), parsed with the error naming the flag.
 
 use anyhow::Context;
 
