@@ -188,18 +188,15 @@ fn views(a: &[String]) -> anyhow::Result<()> {
 /// its sensor depth, then with the object's pixels given the mesh's exact z-depth instead (what the depth term
 /// reaches without sensor noise).
 fn exact_depth(a: &[String]) -> anyhow::Result<()> {
-    let (dataset, video, frame_no, object) = (PathBuf::from(&a[0]), &a[1], a[2].parse::<u32>()?, &a[3]);
-    let assets = PathBuf::from(a.get(4).map(String::as_str).unwrap_or("work/objects"));
-    let root = YcbRoot::discover(a.get(5).map(|s| std::path::Path::new(s.as_str())))?;
-    let classes = root.classes()?;
-    let class_id = classes.iter().position(|c| c == object).context("unknown object")? as u32 + 1;
-    let frame = YcbVideoSequence::open(&dataset, video)?.frame(frame_no)?;
-    let gt = frame
-        .objects
-        .iter()
-        .find(|o| o.class_id == class_id)
-        .context("object not in frame")?
-        .t_cam_obj;
+    let TwinCase {
+        assets,
+        root,
+        object,
+        class_id,
+        frame,
+        gt,
+    } = TwinCase::load(a)?;
+    let object = &object;
     let cfg_of = |t| PixTrackConfig {
         template: t,
         assets: assets.clone(),
@@ -242,6 +239,48 @@ fn exact_depth(a: &[String]) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// A twin frame, the object and its GT, from `DATASET VIDEO FRAME OBJECT [ASSETS] [YCB_ROOT]`.
+struct TwinCase {
+    assets: PathBuf,
+    root: YcbRoot,
+    object: String,
+    class_id: u32,
+    frame: datasets::sequence::Frame,
+    gt: geometry::Pose,
+}
+
+impl TwinCase {
+    fn load(a: &[String]) -> anyhow::Result<Self> {
+        if a.len() < 4 {
+            bail!("need DATASET VIDEO FRAME OBJECT [ASSETS] [YCB_ROOT]");
+        }
+        let (dataset, video, frame_no, object) = (PathBuf::from(&a[0]), &a[1], a[2].parse::<u32>()?, a[3].clone());
+        let assets = PathBuf::from(a.get(4).map(String::as_str).unwrap_or("work/objects"));
+        let root = YcbRoot::discover(a.get(5).map(|s| std::path::Path::new(s.as_str())))?;
+        let class_id = root
+            .classes()?
+            .iter()
+            .position(|c| *c == object)
+            .context("unknown object")? as u32
+            + 1;
+        let frame = YcbVideoSequence::open(&dataset, video)?.frame(frame_no)?;
+        let gt = frame
+            .objects
+            .iter()
+            .find(|o| o.class_id == class_id)
+            .context("object not in frame")?
+            .t_cam_obj;
+        Ok(TwinCase {
+            assets,
+            root,
+            object,
+            class_id,
+            frame,
+            gt,
+        })
+    }
+}
+
 fn method_for(root: &YcbRoot, cfg: &PixTrackConfig) -> anyhow::Result<PixTrackMethod> {
     Ok(PixTrackMethod::new(
         root.models_dir(),
@@ -258,21 +297,15 @@ fn main() -> anyhow::Result<()> {
     if a.first().map(String::as_str) == Some("exact-depth") {
         return exact_depth(&a[1..]);
     }
-    if a.len() < 4 {
-        bail!("usage: template_at_gt DATASET VIDEO FRAME OBJECT [ASSETS] [YCB_ROOT]");
-    }
-    let (dataset, video, frame_no, object) = (PathBuf::from(&a[0]), &a[1], a[2].parse::<u32>()?, &a[3]);
-    let assets = PathBuf::from(a.get(4).map(String::as_str).unwrap_or("work/objects"));
-    let root = YcbRoot::discover(a.get(5).map(|s| std::path::Path::new(s.as_str())))?;
-    let classes = root.classes()?;
-    let class_id = classes.iter().position(|c| c == object).context("unknown object")? as u32 + 1;
-    let frame = YcbVideoSequence::open(&dataset, video)?.frame(frame_no)?;
-    let gt = frame
-        .objects
-        .iter()
-        .find(|o| o.class_id == class_id)
-        .context("object not in frame")?
-        .t_cam_obj;
+    let TwinCase {
+        assets,
+        root,
+        object,
+        class_id,
+        frame,
+        gt,
+    } = TwinCase::load(&a)?;
+    let object = &object;
     let (w, h) = (frame.color.width() as usize, frame.color.height() as usize);
     let label = frame.label.as_ref().context("frame has no label image")?;
     let lmask: Vec<bool> = label.as_raw().iter().map(|&l| l as u32 == class_id).collect();

@@ -539,12 +539,17 @@ mod tests {
         assert!(pts.points.len() >= 250, "only {} points", pts.points.len());
         let h = synthetic::HALF;
         let mut good_normals = 0;
-        let mut dists: Vec<f64> = pts
-            .points
-            .iter()
-            .map(|p| (0..3).map(|a| (p[a].abs() - h[a]).abs()).fold(f64::INFINITY, f64::min))
-            .collect();
-        dists.sort_by(|a, b| a.total_cmp(b));
+        // Each point's distance to the nearest face of the box, sorted.
+        let offsets = |pts: &crate::nerf::ObjectPoints| {
+            let mut d: Vec<f64> = pts
+                .points
+                .iter()
+                .map(|p| (0..3).map(|a| (p[a].abs() - h[a]).abs()).fold(f64::INFINITY, f64::min))
+                .collect();
+            d.sort_by(|a, b| a.total_cmp(b));
+            d
+        };
+        let dists = offsets(&pts);
         let (p90, max) = (dists[dists.len() * 9 / 10], dists[dists.len() - 1]);
         eprintln!(
             "box points: {} , off-surface median {:.2} mm, p90 {:.2} mm, max {:.2} mm",
@@ -561,12 +566,7 @@ mod tests {
         // Lifted with the views' exact depth, the points sit on the surface; with the NeRF's mean termination
         // depth they sit farther off (behind it along the view rays).
         let off_median = |pts: &crate::nerf::ObjectPoints| {
-            let mut d: Vec<f64> = pts
-                .points
-                .iter()
-                .map(|p| (0..3).map(|a| (p[a].abs() - h[a]).abs()).fold(f64::INFINITY, f64::min))
-                .collect();
-            d.sort_by(|a, b| a.total_cmp(b));
+            let d = offsets(pts);
             d[d.len() / 2]
         };
         let nerf_lifted = crate::nerf::points::select_points(
