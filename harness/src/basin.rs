@@ -105,6 +105,25 @@ pub struct CaseResult {
     pub trials: Vec<Trial>,
 }
 
+/// The cases pooled over their frames: one result per (source, video, object, mode, template, perturbation) with
+/// the trials of all its frames, `frame` = 0 ("all"), in the order of first appearance.
+pub fn pool_frames(cases: &[CaseResult]) -> Vec<CaseResult> {
+    let mut out: Vec<CaseResult> = Vec::new();
+    for c in cases {
+        let same = |o: &CaseResult| {
+            (&o.source, &o.video, &o.object, &o.mode, &o.template)
+                == (&c.source, &c.video, &c.object, &c.mode, &c.template)
+                && o.perturbation.translation_m == c.perturbation.translation_m
+                && o.perturbation.rotation_deg == c.perturbation.rotation_deg
+        };
+        match out.iter_mut().find(|o| same(o)) {
+            Some(o) => o.trials.extend(c.trials.iter().cloned()),
+            None => out.push(CaseResult { frame: 0, ..c.clone() }),
+        }
+    }
+    out
+}
+
 /// Median of the finite values (`NaN` when there are none; the mean of the middle two for an even count).
 pub fn median(values: impl IntoIterator<Item = f64>) -> f64 {
     crate::metrics::median(values.into_iter().filter(|x| x.is_finite()))
@@ -333,5 +352,23 @@ mod tests {
         assert_eq!(c.median_add_mm(), 9.0);
         assert!(median([]).is_nan());
         assert_eq!(median([4.0, 1.0, 3.0, 2.0]), 2.5);
+        // Pooling over frames: the two frames of one case become one case with every trial; other modes stay apart.
+        let frame2 = CaseResult {
+            frame: 2,
+            trials: vec![t(1.0, 0.5, 0.05)],
+            ..c.clone()
+        };
+        let rgbd = CaseResult {
+            mode: "rgbd".into(),
+            ..frame2.clone()
+        };
+        let pooled = pool_frames(&[c.clone(), rgbd, frame2]);
+        assert_eq!(pooled.len(), 2);
+        assert_eq!(
+            (pooled[0].frame, pooled[0].mode.as_str(), pooled[0].trials.len()),
+            (0, "rgb", 5)
+        );
+        assert_eq!(pooled[0].within_rate(2.0, 0.2), 0.6);
+        assert_eq!((pooled[1].mode.as_str(), pooled[1].trials.len()), ("rgbd", 1));
     }
 }

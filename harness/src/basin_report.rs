@@ -100,10 +100,13 @@ pub fn twin_table(cases: &[CaseResult], t: &Targets) -> String {
         let mark = if rate >= t.twin_rate { "✓" } else { "✗" };
         let _ = writeln!(
             s,
-            "| {} | {}/{:06} | {} | {} | {} | {tt} mm / {tr}° | {} {mark} | {:.2} | {:.3} | {:.2} | {} |",
+            "| {} | {}/{} | {} | {} | {} | {tt} mm / {tr}° | {} {mark} | {:.2} | {:.3} | {:.2} | {} |",
             c.object,
             c.video,
-            c.frame,
+            match c.frame {
+                0 => "all".to_string(),
+                f => format!("{f:06}"),
+            },
             c.mode,
             c.template,
             c.perturbation.label(),

@@ -55,11 +55,18 @@ pub struct Args {
     /// Templates of the rendered-frame check (nerf = the method; mesh separates the NeRF asset's own error).
     #[arg(long, value_delimiter = ',', default_value = "nerf,mesh")]
     pub twin_templates: Vec<String>,
-    /// Frame of each twin video for the rendered-frame check.
-    #[arg(long, default_value_t = 300)]
-    pub twin_frame: u32,
-    /// Trials per rendered-frame case (0 skips the section).
-    #[arg(long, default_value_t = 100)]
+    /// Frames of each twin video for the rendered-frame check, comma-separated; the table has a row per frame and
+    /// one pooling all of them (the row the target is read from).
+    #[arg(
+        long,
+        alias = "twin-frame",
+        value_delimiter = ',',
+        default_value = "100,200,300,400,500"
+    )]
+    pub twin_frames: Vec<u32>,
+    /// Trials per rendered frame and case (0 skips the section); the default 20 × 5 frames is the issue's 100 trials
+    /// per object.
+    #[arg(long, default_value_t = 20)]
     pub twin_trials: u64,
     /// Object assets (NeRF template).
     #[arg(long, default_value = "work/objects")]
@@ -132,12 +139,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .with_context(|| format!("--twin-tracks {tr}: expected object:video"))?;
             let seq = YcbVideoSequence::open(&args.twin, video)
                 .with_context(|| format!("twin video {video} (render it with `make twin`)"))?;
-            twin.push(FrameCases {
-                source: "twin".into(),
-                frame: seq.frame(args.twin_frame)?,
-                objects: vec![object.to_string()],
-                modes: vec![Mode::Rgb, Mode::Rgbd],
-            });
+            for &f in &args.twin_frames {
+                twin.push(FrameCases {
+                    source: "twin".into(),
+                    frame: seq.frame(f)?,
+                    objects: vec![object.to_string()],
+                    modes: vec![Mode::Rgb, Mode::Rgbd],
+                });
+            }
         }
     }
     let count = |cs: &[FrameCases], per: u64| -> u64 {
@@ -192,7 +201,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             twin_results.extend(run_frame_cases(&m, fc, &twin_p, args.twin_trials, args.seed, &done)?);
         }
     }
-    twin_results.sort_by(|a, b| (&a.object, &a.mode, &a.template).cmp(&(&b.object, &b.mode, &b.template)));
+    twin_results
+        .sort_by(|a, b| (&a.object, &a.mode, &a.template, a.frame).cmp(&(&b.object, &b.mode, &b.template, b.frame)));
     bar.finish_and_clear();
     let minutes = started.elapsed().as_secs_f64() / 60.0;
     // Order the real table by object, frame, mode, template, perturbation for reading.
@@ -212,11 +222,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     )?;
     writeln!(
         md,
-        "Command: `{}` ({} trials per real case, {} per rendered case, seed {}; {minutes:.1} min on this machine). \
-         Every trial: `{}`.\n",
+        "Command: `{}` ({} trials per real case, {} per rendered frame and case on {} frames, seed {}; {minutes:.1} \
+         min on this machine). Every trial: `{}`.\n",
         command.join(" "),
         args.trials,
         args.twin_trials,
+        args.twin_frames.len(),
         args.seed,
         args.trials_csv.display()
     )?;
@@ -240,13 +251,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if !twin_results.is_empty() {
         writeln!(
             md,
-            "\n## Rendered frames (digital twins, `{}`, frame {})\n\nTarget (issue 5): from 1 cm / 3° starts, RGB \
+            "\n## Rendered frames (digital twins, `{}`, frames {})\n\nTarget (issue 5): from 1 cm / 3° starts, RGB \
              within 2 mm / 0.2° and RGB-D within 1 mm / 0.1° in ≥ 95 % of trials. `nerf` is the method; `mesh` \
              (the twins' own renderer's mesh) shows what the loop reaches without the NeRF asset's error. Δt, Δr: \
-             translation and rotation error after refinement.\n",
+             translation and rotation error after refinement. Each case has a row per frame and a row `all` pooling \
+             its frames' trials: the target is read from the `all` row (first table); the per-frame rows (second \
+             table) show how much one frame decides.\n",
             args.twin.display(),
-            args.twin_frame
+            args.twin_frames
+                .iter()
+                .map(u32::to_string)
+                .collect::<Vec<_>>()
+                .join(", ")
         )?;
+        md.push_str(&twin_table(&harness::basin::pool_frames(&twin_results), &targets));
+        md.push('\n');
         md.push_str(&twin_table(&twin_results, &targets));
     }
     writeln!(
