@@ -107,6 +107,8 @@ twin-overlay: setup-venv ## twin frame 0050/000629 beside the real one: work/ove
 # views (metrics into the manifest and results/nerf.md). NERF_ARGS go to `pixtrack nerf train` (e.g. --steps 1500).
 # The asset goes to $(NERF_DIR)/$(OBJ) (default work/objects/$(OBJ), next to its views), e.g. NERF_DIR=work/nerf_v2.
 NERF_ARGS ?=
+# per-object defaults when NERF_ARGS is empty: sugar's fine print needs 3000 steps (results/nerf.md)
+NERF_ARGS_004_sugar_box ?= --steps 3000
 NERF_DIR  ?= work/objects
 NERF_BIN   = $(RELEASE_BIN)
 NERF_BENCH_OBJECTS ?= 003_cracker_box 004_sugar_box 006_mustard_bottle 021_bleach_cleanser 035_power_drill
@@ -117,7 +119,7 @@ NERF_BENCH_ARGS    ?= --reps 1
 nerf: views nerf-train nerf-eval ## views + NeRF asset + held-out evaluation of $(OBJ) into $(NERF_DIR)/$(OBJ)
 
 nerf-train: build-release ## train the NeRF asset of $(OBJ) from work/objects/$(OBJ)/views into $(NERF_DIR)/$(OBJ)
-	$(NERF_BIN) nerf train --views work/objects/$(OBJ)/views --out $(NERF_DIR)/$(OBJ) $(NERF_ARGS)
+	$(NERF_BIN) nerf train --views work/objects/$(OBJ)/views --out $(NERF_DIR)/$(OBJ) $(or $(NERF_ARGS),$(NERF_ARGS_$(OBJ)))
 
 nerf-eval: build-release ## evaluate $(NERF_DIR)/$(OBJ) on work/objects/$(OBJ)/views_test -> results/nerf.md
 	$(NERF_BIN) nerf eval --asset $(NERF_DIR)/$(OBJ) --views work/objects/$(OBJ)/views_test --results results/nerf.md
@@ -259,9 +261,27 @@ baselines: build-release setup-venv ## pixtrack, keyframes, icp, pnp, hold on th
 # `pixtrack basin` (e.g. --trials 100 --templates nerf).
 BASIN_ARGS ?= --trials 30
 
-.PHONY: basin
+# The twin check's frames (pixtrack basin's --twin-tracks / --twin-frames defaults) and where its variants go.
+BASIN_TWIN_VIDEOS ?= 0049 0050 0051
+BASIN_TWIN_FRAMES ?= 100,200,300,400,500
+BASIN_VARIANTS    ?= work/twin_variants
+
+.PHONY: basin basin-variants
 
 basin: build-release ## basin of convergence on the real 0050 frames and the twins -> results/basin.md
 	@[ -n "$(YCB_ROOT)" ] || { echo "basin: no YCB data (set YCB_ROOT)"; exit 1; }
 	$(PIXTRACK) basin --ycb-root $(YCB_ROOT) --twin $(TWIN_OUT) $(BASIN_ARGS)
+
+basin-variants: build-release setup-venv ## the twin check again on the same frames without shading, then without sensor noise too -> results/basin_variants.md
+	@[ -n "$(YCB_ROOT)" ] || { echo "basin-variants: no YCB data (set YCB_ROOT)"; exit 1; }
+	@for v in $(BASIN_TWIN_VIDEOS); do \
+	  $(PY) -m render_scripts.twin --video $$v --frames $(BASIN_TWIN_FRAMES) --out $(TWIN_OUT) $(RS_ROOT_ARG) --quiet && \
+	  $(PY) -m render_scripts.twin --video $$v --frames $(BASIN_TWIN_FRAMES) --out $(BASIN_VARIANTS)/ambient \
+	    --lighting ambient $(RS_ROOT_ARG) --quiet && \
+	  $(PY) -m render_scripts.twin --video $$v --frames $(BASIN_TWIN_FRAMES) --out $(BASIN_VARIANTS)/ambient_clean \
+	    --lighting ambient --no-noise $(RS_ROOT_ARG) --quiet || exit 1; \
+	done
+	$(PIXTRACK) basin --ycb-root $(YCB_ROOT) --trials 0 --twin $(TWIN_OUT) --twin-frames $(BASIN_TWIN_FRAMES) \
+	  --twin-variants ambient=$(BASIN_VARIANTS)/ambient,ambient_clean=$(BASIN_VARIANTS)/ambient_clean \
+	  --out results/basin_variants.md --trials-csv $(RUNS)/basin_variants/trials.csv
 # --- end basin targets ---

@@ -103,6 +103,10 @@ def parse_args(argv=None):
                         "poses (0 = off)")
     p.add_argument("--exposure", type=float, default=0.5,
                    help="motion blur: fraction of the frame interval the shutter is open (default 0.5)")
+    p.add_argument("--lighting", choices=["random", "ambient"], default="random",
+                   help="random: the seeded twin lighting (ambient + 1-3 directional lights, default); "
+                        "ambient: texture colour only, no shading (a diagnostic: it separates what shading "
+                        "costs the tracker; the rest of the scene is the same)")
     p.add_argument("--no-noise", action="store_true", help="write perfect colour and depth")
     p.add_argument("--clean-depth", action="store_true",
                    help="also write the noise-free depth to clean_depth/<video>/NNNNNN-depth.png")
@@ -422,6 +426,9 @@ def render_video(args) -> int:
         return 0
     scene = VideoScene(root, args.video, args.ref_frame, args.seed, args.max_texture or None,
                        args.width, args.height)
+    if args.lighting == "ambient":
+        scene.lighting = dict(lighting.preset("ambient"), frame="camera")
+        scene.config["lighting"] = scene.lighting
     config = dict(scene.config, sensor_model=model.as_dict())
     if not todo:
         write_static(out, root, args.video, objects, frames, config)

@@ -120,6 +120,50 @@ pub fn twin_table(cases: &[CaseResult], t: &Targets) -> String {
     s
 }
 
+/// The rendered-frame check across twin variants: one row per (object, mode, template) of `pooled` (cases pooled
+/// over their frames, [`crate::basin::pool_frames`]), one column per source in `sources` (e.g. the twin as rendered,
+/// the same frames without shading, without shading and sensor noise), each cell "rate within the mode's tolerance
+/// (median Δr °)". Rows follow the first appearance of their key; a source without the case reads "–".
+pub fn variant_table(pooled: &[CaseResult], sources: &[String], t: &Targets) -> String {
+    let mut s = String::from("| object | mode | template | tolerance |");
+    for src in sources {
+        let _ = write!(s, " {src} |");
+    }
+    s.push_str("\n|---|---|---|---|");
+    s.push_str(&"---|".repeat(sources.len()));
+    s.push('\n');
+    let mut keys: Vec<(&str, &str, &str)> = Vec::new();
+    for c in pooled {
+        let k = (c.object.as_str(), c.mode.as_str(), c.template.as_str());
+        if !keys.contains(&k) {
+            keys.push(k);
+        }
+    }
+    for (object, mode, template) in keys {
+        let (tt, tr) = if mode == "rgbd" { t.twin_rgbd } else { t.twin_rgb };
+        let _ = write!(s, "| {object} | {mode} | {template} | {tt} mm / {tr}° |");
+        for src in sources {
+            match pooled.iter().find(|c| {
+                (
+                    c.source.as_str(),
+                    c.object.as_str(),
+                    c.mode.as_str(),
+                    c.template.as_str(),
+                ) == (src, object, mode, template)
+            }) {
+                Some(c) => {
+                    let rate = c.within_rate(tt, tr);
+                    let mark = if rate >= t.twin_rate { " ✓" } else { "" };
+                    let _ = write!(s, " {}{mark} ({:.3}°) |", pct(rate), c.median_of(|x| x.rot_deg));
+                }
+                None => s.push_str(" – |"),
+            }
+        }
+        s.push('\n');
+    }
+    s
+}
+
 /// The `q`-quantile (nearest rank) of the values, failed trials (`NaN`) counting as infinitely bad.
 pub fn quantile(values: impl IntoIterator<Item = f64>, q: f64) -> f64 {
     let mut v: Vec<f64> = values
@@ -207,6 +251,18 @@ mod tests {
         // RGB-D tolerance 1 mm: Δt = 0.5 passes, Δt = 1.5 does not
         let twin = twin_table(&[case(&[1.0, 3.0], "rgbd")], &t);
         assert!(twin.contains("| 50 % ✗ |"), "{twin}");
+        // One column per source; a source lacking the case reads "–".
+        let mut amb = case(&[1.0, 1.0], "rgbd");
+        amb.source = "ambient".into();
+        let mut base = case(&[1.0, 3.0], "rgbd");
+        base.source = "twin".into();
+        let sources = ["twin".to_string(), "ambient".to_string(), "clean".to_string()];
+        let v = variant_table(&[base, amb], &sources, &t);
+        assert!(
+            v.contains("| 003_cracker_box | rgbd | nerf | 1 mm / 0.1° | 50 % (0.010°) | 100 % ✓ (0.010°) | – |"),
+            "{v}"
+        );
+        assert_eq!(v.lines().count(), 3, "{v}");
         assert_eq!(quantile([3.0, 1.0, f64::NAN, 2.0], 0.5), 2.0);
         assert_eq!(quantile([3.0, 1.0, f64::NAN, 2.0], 0.9), f64::INFINITY);
     }

@@ -39,7 +39,7 @@ pub struct Args {
     /// Templates of the real frames: nerf (the paper's method, assets in --assets) and/or mesh (textured YCB mesh).
     #[arg(long, value_delimiter = ',', default_value = "nerf,mesh")]
     pub templates: Vec<String>,
-    /// Trials per real-frame case.
+    /// Trials per real-frame case (0 skips the real frames).
     #[arg(long, default_value_t = 100)]
     pub trials: u64,
     /// Digital-twin dataset root (YCB-Video format) of the rendered-frame check.
@@ -68,6 +68,11 @@ pub struct Args {
     /// per object.
     #[arg(long, default_value_t = 20)]
     pub twin_trials: u64,
+    /// More twin roots of the same videos and frames, `name=root`, comma-separated (e.g. re-rendered without
+    /// shading or sensor noise, `make basin-variants`): their trials run like `--twin`'s, and a table compares the
+    /// rendered-frame check across `--twin` and them.
+    #[arg(long, value_delimiter = ',')]
+    pub twin_variants: Vec<String>,
     /// Object assets (NeRF template).
     #[arg(long, default_value = "work/objects")]
     pub assets: PathBuf,
@@ -117,7 +122,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .unwrap_or_else(|| root.path.join("real/0050/gt.json"));
     let gt = GtJson::read(&gt_path)?;
     let mut real = Vec::new();
-    for &n in &args.real_frames {
+    for &n in args.real_frames.iter().filter(|_| args.trials > 0) {
         let frame = gt.frame(n, Some(&classes))?;
         let modes = if frame.depth.is_some() {
             vec![Mode::Rgb, Mode::Rgbd]
@@ -131,21 +136,35 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             modes,
         });
     }
+    let mut twin_roots = vec![("twin".to_string(), args.twin.clone())];
+    for v in &args.twin_variants {
+        let (name, path) = v
+            .split_once('=')
+            .filter(|(n, p)| !n.is_empty() && !p.is_empty() && *n != "twin")
+            .with_context(|| format!("--twin-variants {v}: expected name=root (name not `twin`)"))?;
+        twin_roots.push((name.to_string(), PathBuf::from(path)));
+    }
     let mut twin = Vec::new();
     if args.twin_trials > 0 {
-        for tr in &args.twin_tracks {
-            let (object, video) = tr
-                .split_once(':')
-                .with_context(|| format!("--twin-tracks {tr}: expected object:video"))?;
-            let seq = YcbVideoSequence::open(&args.twin, video)
-                .with_context(|| format!("twin video {video} (render it with `make twin`)"))?;
-            for &f in &args.twin_frames {
-                twin.push(FrameCases {
-                    source: "twin".into(),
-                    frame: seq.frame(f)?,
-                    objects: vec![object.to_string()],
-                    modes: vec![Mode::Rgb, Mode::Rgbd],
-                });
+        for (source, twin_root) in &twin_roots {
+            for tr in &args.twin_tracks {
+                let (object, video) = tr
+                    .split_once(':')
+                    .with_context(|| format!("--twin-tracks {tr}: expected object:video"))?;
+                let seq = YcbVideoSequence::open(twin_root, video).with_context(|| {
+                    format!(
+                        "twin video {video} in {} (render it with `make twin`)",
+                        twin_root.display()
+                    )
+                })?;
+                for &f in &args.twin_frames {
+                    twin.push(FrameCases {
+                        source: source.clone(),
+                        frame: seq.frame(f)?,
+                        objects: vec![object.to_string()],
+                        modes: vec![Mode::Rgb, Mode::Rgbd],
+                    });
+                }
             }
         }
     }
@@ -182,7 +201,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let started = std::time::Instant::now();
     let mut real_results: Vec<CaseResult> = Vec::new();
-    for &t in &templates {
+    for &t in templates.iter().filter(|_| !real.is_empty()) {
         let m = method(t);
         for fc in &real {
             bar.set_message(format!("real {:06} {:?}", fc.frame.frame, t));
@@ -197,12 +216,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     for &t in &twin_templates {
         let m = method(t);
         for fc in &twin {
-            bar.set_message(format!("twin {} {:06} {:?}", fc.frame.video, fc.frame.frame, t));
+            bar.set_message(format!(
+                "{} {} {:06} {:?}",
+                fc.source, fc.frame.video, fc.frame.frame, t
+            ));
             twin_results.extend(run_frame_cases(&m, fc, &twin_p, args.twin_trials, args.seed, &done)?);
         }
     }
     twin_results
         .sort_by(|a, b| (&a.object, &a.mode, &a.template, a.frame).cmp(&(&b.object, &b.mode, &b.template, b.frame)));
+    // `--twin`'s own trials make the target tables; the variants only the comparison (stable sort kept the order).
+    let (twin_results, variant_results): (Vec<CaseResult>, Vec<CaseResult>) =
+        twin_results.into_iter().partition(|c| c.source == "twin");
     bar.finish_and_clear();
     let minutes = started.elapsed().as_secs_f64() / 60.0;
     // Order the real table by object, frame, mode, template, perturbation for reading.
@@ -211,7 +236,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .cmp(&(&b.object, b.frame, &b.mode, &b.template))
             .then(a.perturbation.translation_m.total_cmp(&b.perturbation.translation_m))
     });
-    let all: Vec<CaseResult> = real_results.iter().chain(&twin_results).cloned().collect();
+    let all: Vec<CaseResult> = real_results
+        .iter()
+        .chain(&twin_results)
+        .chain(&variant_results)
+        .cloned()
+        .collect();
     write_trials_csv(&args.trials_csv, &all)?;
     let targets = Targets::default();
     let command: Vec<String> = std::env::args().collect();
@@ -238,7 +268,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
          `refine` per trial with the default `AlignConfig` and the reference cache off. \"hit cap\": trials in \
          which some LM level stopped on its iteration cap.\n"
     )?;
-    writeln!(
+    if !real_results.is_empty() {
+        writeln!(
         md,
         "## Real frames ({}, `{}`)\n\nTarget (issue 5): ADD < 5 % of the diameter in ≥ 80 % of trials at 2 cm / 5° \
          (✓/✗), in RGB and (000629) RGB-D, for every object. Templates: `nerf` = the object's baked NeRF \
@@ -247,7 +278,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         gt_path.display(),
         args.assets.display()
     )?;
-    md.push_str(&real_table(&real_results, &targets));
+        md.push_str(&real_table(&real_results, &targets));
+    }
     if !twin_results.is_empty() {
         writeln!(
             md,
@@ -267,6 +299,26 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         md.push_str(&twin_table(&harness::basin::pool_frames(&twin_results), &targets));
         md.push('\n');
         md.push_str(&twin_table(&twin_results, &targets));
+    }
+    if !variant_results.is_empty() {
+        let roots: Vec<String> = twin_roots
+            .iter()
+            .map(|(n, p)| format!("`{n}` = `{}`", p.display()))
+            .collect();
+        writeln!(
+            md,
+            "\n## The rendered-frame check across twin variants\n\nThe same videos, frames, poses and trials on each \
+             twin root ({}). Each cell: trials within the mode's tolerance over all frames (✓ at ≥ 95 %), and \
+             the median rotation error.\n",
+            roots.join(", ")
+        )?;
+        let both: Vec<CaseResult> = twin_results.iter().chain(&variant_results).cloned().collect();
+        let sources: Vec<String> = twin_roots.iter().map(|(n, _)| n.clone()).collect();
+        md.push_str(&harness::basin_report::variant_table(
+            &harness::basin::pool_frames(&both),
+            &sources,
+            &targets,
+        ));
     }
     writeln!(
         md,
