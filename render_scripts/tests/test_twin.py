@@ -182,3 +182,25 @@ def test_scale_K_keeps_pixel_centres():
     X = np.array([0.1, -0.05, 1.0])
     u, u2 = K @ X, K2 @ X
     np.testing.assert_allclose((u2[:2] / u2[2] + 0.5), 0.25 * (u[:2] / u[2] + 0.5))
+
+
+def test_ambient_lighting_keeps_the_scene_and_removes_the_shading(ycb_root, tmp_path):
+    """``--lighting ambient``: same scene (labels, depth, table, wall), lighting written as the ambient preset,
+    and the objects' colour changes (no directional light shades them)."""
+    outs = {}
+    for mode in ("random", "ambient"):
+        outs[mode] = tmp_path / mode
+        assert twin.main(["--video", "0050", "--frames", "629", "--out", str(outs[mode]), "--lighting", mode,
+                          "--width", "160", "--height", "120", "--no-noise", "--max-texture", "128", "--quiet",
+                          "--ycb-root", str(ycb_root)]) == 0
+    cfg = {m: json.loads((outs[m] / "twin_config" / "0050.json").read_text()) for m in outs}
+    assert cfg["ambient"]["lighting"]["directional"] == [] and cfg["ambient"]["lighting"]["ambient"] == 1.0
+    assert cfg["random"]["lighting"]["directional"]
+    for key in ("table_normal_in_ref_camera", "wall_distance_beyond_table_centre_m", "intrinsics_K"):
+        assert cfg["ambient"][key] == cfg["random"][key]
+    lab = {m: _png(outs[m] / "data/0050/000629-label.png") for m in outs}
+    dep = {m: _png(outs[m] / "data/0050/000629-depth.png") for m in outs}
+    assert (lab["random"] == lab["ambient"]).all() and (dep["random"] == dep["ambient"]).all()
+    rgb = {m: _png(outs[m] / "data/0050/000629-color.png").astype(float) for m in outs}
+    obj = lab["ambient"] > 0
+    assert np.abs(rgb["random"] - rgb["ambient"])[obj].mean() > 5.0
