@@ -135,6 +135,8 @@ pub struct GradientOverrides {
     pub sigma_window: Option<f32>,
     /// Contrast floor ε.
     pub contrast_floor: Option<f32>,
+    /// Chromaticity instead of colour ([`GradientConfig::chromaticity`]).
+    pub chromaticity: Option<bool>,
 }
 
 impl GradientOverrides {
@@ -146,6 +148,7 @@ impl GradientOverrides {
             sigma_pre: self.sigma_pre.unwrap_or(d.sigma_pre),
             sigma_window: self.sigma_window.unwrap_or(d.sigma_window),
             contrast_floor: self.contrast_floor.unwrap_or(d.contrast_floor),
+            chromaticity: self.chromaticity.unwrap_or(d.chromaticity),
             ..d
         }
     }

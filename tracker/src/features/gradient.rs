@@ -8,6 +8,9 @@
 //! The feature is `[n_r, n_g, n_b, ∂ₓn_r, ∂ᵧn_r, …]` (9 channels, or 3 in grey mode), L2-normalised per pixel.
 //! Step 2 cancels any per-channel gain `a` and bias `b` (`aI + b`) wherever the local contrast `aσ` is well above the
 //! floor ε; gradients of `n` carry orientation, which is what gives the optimizer its slope.
+//! Shading is not a gain of that kind (it varies across the object); `chromaticity` (off by default, measured in
+//! `results/basin_notes.md`) first maps each pixel's colour to its chromaticity, which white light's shading leaves
+//! unchanged, at the cost of the texture that has no hue (black print on white).
 
 use super::{ops, FeatureExtractor, FeatureLevel, FeaturePyramid};
 use crate::lie::ChannelMap;
@@ -26,6 +29,9 @@ pub struct GradientConfig {
     pub contrast_floor: f32,
     /// Use the three colour channels (9 features); `false` averages them to grey first (3 features).
     pub color: bool,
+    /// Colour mode only: replace each pixel's colour by its chromaticity at a constant grey level,
+    /// `0.5 · 3 I_c / (I_r + I_g + I_b + 0.03)`, before step 1 (invariant to the shading of white light).
+    pub chromaticity: bool,
 }
 
 impl Default for GradientConfig {
@@ -36,6 +42,7 @@ impl Default for GradientConfig {
             sigma_window: 3.0,
             contrast_floor: 0.01,
             color: true,
+            chromaticity: false,
         }
     }
 }
@@ -88,7 +95,16 @@ impl GradientExtractor {
     /// One level's feature map from the block-averaged image (colour planes in parallel).
     fn level(&self, img: &ChannelMap) -> ChannelMap {
         let (w, h) = (img.width, img.height);
-        let planes: Vec<Vec<f32>> = if self.cfg.color {
+        let planes: Vec<Vec<f32>> = if self.cfg.color && self.cfg.chromaticity {
+            let mut p = vec![vec![0.0f32; w * h]; 3];
+            for (i, px) in img.data.chunks(img.channels).enumerate() {
+                let k = 1.5 / (px[0] + px[1] + px[2] + 0.03);
+                for c in 0..3 {
+                    p[c][i] = px[c] * k;
+                }
+            }
+            p
+        } else if self.cfg.color {
             (0..3).map(|c| ops::channel(img, c)).collect()
         } else {
             let mut g = vec![0.0f32; w * h];
@@ -217,6 +233,35 @@ mod tests {
             // The baseline is visibly less tolerant, so the test can tell the two apart.
             assert!(cos_rgb < cos, "rgb {cos_rgb} vs gradient {cos}");
         }
+    }
+
+    #[test]
+    fn chromaticity_ignores_the_shading_of_white_light() {
+        let img = texture(43, 96, 64);
+        // Shading bands 0.5 … 1.5 (period ~25 px, like a curved surface under a lamp), the same factor on every
+        // channel.
+        let mut shaded = img.clone();
+        for y in 0..img.height {
+            for x in 0..img.width {
+                let s = 1.0 + 0.5 * ((x as f32 + 0.5 * y as f32) / 4.0).sin();
+                for v in shaded.pixel_mut(x, y) {
+                    *v *= s;
+                }
+            }
+        }
+        let chroma = GradientExtractor::new(GradientConfig {
+            chromaticity: true,
+            ..Default::default()
+        });
+        let plain = GradientExtractor::default();
+        let c_chroma = mean_cosine(&chroma.extract(&img), &chroma.extract(&shaded));
+        let c_plain = mean_cosine(&plain.extract(&img), &plain.extract(&shaded));
+        // Not exactly 1: the +0.03 in the denominator keeps dark pixels finite.
+        assert!(
+            c_chroma > 0.99,
+            "chromaticity features changed under shading: mean cosine {c_chroma}"
+        );
+        assert!(c_plain < c_chroma - 0.01, "colour {c_plain} vs chromaticity {c_chroma}");
     }
 
     #[test]
