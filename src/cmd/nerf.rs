@@ -44,7 +44,8 @@ struct PointsArgs {
     /// The training views folder the asset was trained on.
     #[arg(long)]
     views: PathBuf,
-    /// Number of surface points to keep (default: the asset's count).
+    /// Number of surface points to keep. Default: the current default of `nerf train` (4000 since 14 Dec, fifth
+    /// session; assets trained before hold 1500), so that re-pointing brings an old asset up to date.
     #[arg(long)]
     n_points: Option<usize>,
     /// Lift with the NeRF's rendered depth even where the views have depth (the behaviour before 14 Dec).
@@ -80,7 +81,7 @@ struct TrainArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Number of surface points to keep for alignment.
-    #[arg(long, default_value_t = 1500)]
+    #[arg(long, default_value_t = 4000)]
     n_points: usize,
     /// Use at most this many views (evenly spaced), 0 = all.
     #[arg(long, default_value_t = 0)]
@@ -168,7 +169,7 @@ fn repoint(a: PointsArgs) -> Result<()> {
     let t = Instant::now();
     let views = load_views(&set, &spaced(set.len(), 0))?;
     let pcfg = PointsConfig {
-        n_points: a.n_points.unwrap_or(asset.points.points.len()),
+        n_points: a.n_points.unwrap_or(PointsConfig::default().n_points),
         lift_with_view_depth: !a.nerf_depth,
         ..PointsConfig::default()
     };
