@@ -122,7 +122,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .unwrap_or_else(|| root.path.join("real/0050/gt.json"));
     let gt = GtJson::read(&gt_path)?;
     let mut real = Vec::new();
-    for &n in args.real_frames.iter().filter(|_| args.trials > 0) {
+    // `--trials 0` skips the real frames.
+    let real_frames: &[u32] = if args.trials > 0 { &args.real_frames } else { &[] };
+    for &n in real_frames {
         let frame = gt.frame(n, Some(&classes))?;
         let modes = if frame.depth.is_some() {
             vec![Mode::Rgb, Mode::Rgbd]
@@ -201,7 +203,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let started = std::time::Instant::now();
     let mut real_results: Vec<CaseResult> = Vec::new();
-    for &t in templates.iter().filter(|_| !real.is_empty()) {
+    for &t in &templates {
         let m = method(t);
         for fc in &real {
             bar.set_message(format!("real {:06} {:?}", fc.frame.frame, t));
@@ -270,14 +272,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     )?;
     if !real_results.is_empty() {
         writeln!(
-        md,
-        "## Real frames ({}, `{}`)\n\nTarget (issue 5): ADD < 5 % of the diameter in ≥ 80 % of trials at 2 cm / 5° \
-         (✓/✗), in RGB and (000629) RGB-D, for every object. Templates: `nerf` = the object's baked NeRF \
-         (`{}`/<object>), the paper's method; `mesh` = the textured YCB mesh.\n",
-        gt.frames.first().map_or("", |f| f.video.as_str()),
-        gt_path.display(),
-        args.assets.display()
-    )?;
+            md,
+            "## Real frames ({}, `{}`)\n\nTarget (issue 5): ADD < 5 % of the diameter in ≥ 80 % of trials at 2 cm / 5° \
+             (✓/✗), in RGB and (000629) RGB-D, for every object. Templates: `nerf` = the object's baked NeRF \
+             (`{}`/<object>), the paper's method; `mesh` = the textured YCB mesh.\n",
+            gt.frames.first().map_or("", |f| f.video.as_str()),
+            gt_path.display(),
+            args.assets.display()
+        )?;
         md.push_str(&real_table(&real_results, &targets));
     }
     if !twin_results.is_empty() {

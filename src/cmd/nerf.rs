@@ -81,7 +81,7 @@ struct TrainArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Number of surface points to keep for alignment.
-    #[arg(long, default_value_t = 4000)]
+    #[arg(long, default_value_t = PointsConfig::default().n_points)]
     n_points: usize,
     /// Use at most this many views (evenly spaced), 0 = all.
     #[arg(long, default_value_t = 0)]
