@@ -45,7 +45,24 @@ fn main() {
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
-    let result = match cli.command {
+    // The command runs on a worker of rayon's pool, not on the main thread: the tracker's parallel sections
+    // (the LM's point chunks, the reference/query feature join) are then forked and joined inside the pool. Called
+    // from outside it, each would hand its work to the pool and sleep until done, a thread wake-up per call, which
+    // the LM's ~100 calls a frame paid in full (measured in results/bench_track.md, 14 Dec, sixth session). The pool's size is
+    // rayon's default: RAYON_NUM_THREADS, else one thread per core.
+    let result = match rayon::ThreadPoolBuilder::new().build() {
+        Ok(pool) => pool.install(|| run(cli.command)),
+        Err(err) => Err(anyhow::anyhow!("cannot start the thread pool: {err}")),
+    };
+    if let Err(err) = result {
+        eprintln!("error: {err:#}");
+        std::process::exit(1);
+    }
+}
+
+/// Runs one subcommand.
+fn run(command: Command) -> anyhow::Result<()> {
+    match command {
         Command::Inspect(args) => cmd::inspect::run(args),
         Command::Demo(args) => cmd::demo::run(args),
         Command::Nerf(args) => cmd::nerf::run(args),
@@ -57,9 +74,5 @@ fn main() {
         Command::Refine(args) => cmd::refine::run(args),
         Command::Basin(args) => cmd::basin::run(args),
         Command::BenchTrack(args) => cmd::bench::run(args),
-    };
-    if let Err(err) = result {
-        eprintln!("error: {err:#}");
-        std::process::exit(1);
     }
 }

@@ -173,6 +173,46 @@ fn iteration_cap_is_a_report_not_an_error() {
 }
 
 #[test]
+fn accumulate_is_the_same_for_any_thread_count_and_matches_one_sum() {
+    // The chunked parallel sums: bit-identical on 1 and 3 threads, and equal (to rounding) to summing the points
+    // one chunk at a time by hand.
+    let s = setup(None);
+    let ext = GradientExtractor::default();
+    let query = QueryFrame::new(&s.frame.rgb, Some(s.frame.depth.clone()), s.k, &ext);
+    let cfg = AlignConfig::default();
+    let mut rng = Rng::new(62);
+    let pose = perturb(&mut rng, &s.gt, 0.004, 1f64.to_radians());
+    let view = s.scene.reference(&s.k, &pose, 12);
+    let prep = PreparedReference::new(&view, &s.points, &ext, &cfg.masks);
+    let w = prep.weights.clone();
+    let level = prep.strides.len() - 1;
+    let pts = super::residuals::participating(&prep, level, &w, 0.0);
+    assert!(pts.len() > super::residuals::ACCUMULATE_CHUNK, "{} points", pts.len());
+    let on = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| super::residuals::accumulate(&pose, &prep, &query, level, &pts, &w, &cfg, true))
+    };
+    let (a, b) = (on(1), on(3));
+    assert_eq!((a.h, a.g, a.cost), (b.h, b.g, b.cost));
+    assert_eq!((a.valid_features, a.valid_depth), (b.valid_features, b.valid_depth));
+    // By hand: each chunk alone (a single chunk is summed sequentially), weighted back by its share of points.
+    let n = pts.len() as f64;
+    let (mut h, mut g, mut cost, mut nf) = (nalgebra::Matrix6::zeros(), nalgebra::Vector6::zeros(), 0.0, 0);
+    for c in pts.chunks(super::residuals::ACCUMULATE_CHUNK) {
+        let part = super::residuals::accumulate(&pose, &prep, &query, level, c, &w, &cfg, true);
+        let share = c.len() as f64 / n;
+        h += part.h * share;
+        g += part.g * share;
+        cost += part.cost * share;
+        nf += part.valid_features;
+    }
+    assert_eq!(nf, a.valid_features);
+    assert!((h - a.h).norm() <= 1e-12 * a.h.norm(), "H {h} vs {}", a.h);
+    assert!((g - a.g).norm() <= 1e-12 * a.g.norm().max(1e-12), "g {g} vs {}", a.g);
+    assert!((cost - a.cost).abs() <= 1e-12 * a.cost, "cost {cost} vs {}", a.cost);
+}
+
+#[test]
 fn cost_gradient_is_consistent_with_cost_incl_depth() {
     // d(cost)/dξ = 2·g for the IRLS gradient g (ρ' weights): checks residual/Jacobian scaling of both terms.
     let s = setup(None);

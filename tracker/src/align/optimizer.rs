@@ -67,6 +67,10 @@ pub fn occlusion_weights(
         0.0
     };
     for (i, p) in prep.points_obj.iter().enumerate() {
+        // Points already without weight (not visible in the reference) cannot be masked further.
+        if w[i] <= 0.0 {
+            continue;
+        }
         let p_cam = init * p;
         let Some(px) = project(&query.k, &p_cam) else {
             continue;
@@ -89,7 +93,7 @@ pub fn occlusion_weights(
                 }
             }
         }
-        if hidden && w[i] > 0.0 {
+        if hidden {
             w[i] = 0.0;
             occluded += 1;
         }

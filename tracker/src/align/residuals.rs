@@ -71,7 +71,14 @@ pub fn participating_capped(
         .collect()
 }
 
+/// Points per work item of [`accumulate`]: the sums are formed per chunk of this many points and the chunks'
+/// sums added in chunk order, so the result does not depend on the number of threads (or on how they interleave).
+pub const ACCUMULATE_CHUNK: usize = 128;
+
 /// Accumulates the cost (and, if `derivatives`, `H` and `g`) of `points` at `level` for pose `t_cam_obj`.
+///
+/// The points are split into chunks of [`ACCUMULATE_CHUNK`], summed in parallel (rayon) and the partial sums added
+/// in chunk order: deterministic for any thread count.
 #[allow(clippy::too_many_arguments)]
 pub fn accumulate(
     t_cam_obj: &Pose,
@@ -83,96 +90,158 @@ pub fn accumulate(
     cfg: &AlignConfig,
     derivatives: bool,
 ) -> Normal {
-    let map = &query.features.levels[level].map;
-    let kl = query.level_k(level);
-    let c = prep.channels;
-    let cf = cfg.feature_robust_scale;
     let mut dc = cfg.depth.clone();
     if level + 1 < query.features.levels.len() {
         dc.weight = dc.coarse_weight;
     }
-    let dc = &dc;
-    let depth = query.depth.as_ref().filter(|_| dc.enabled && dc.weight > 0.0);
-    let (mut val, mut du, mut dv) = (vec![0.0; c], vec![0.0; c], vec![0.0; c]);
-    let mut out = Normal {
-        h: Matrix6::zeros(),
-        g: Vector6::zeros(),
-        cost: 0.0,
-        valid_features: 0,
-        valid_depth: 0,
+    let ctx = Ctx {
+        t_cam_obj,
+        prep,
+        query,
+        level,
+        weights,
+        cfg,
+        dc: &dc,
+        derivatives,
     };
-    let feature_penalty = barron0(4.0, cf);
-    let jump = dc.max_discontinuity / dc.sigma;
-    let depth_penalty = dc.weight * barron0(jump * jump, dc.robust_scale);
-    for &i in points {
-        let w = weights[i];
-        let p_cam = t_cam_obj * prep.points_obj[i];
-        // Feature residual.
-        let fref = &prep.features[level][i * c..(i + 1) * c];
-        let sampled =
-            J_px_xi(&kl, &p_cam).filter(|(px, _)| map.sample_with_grad(px.x, px.y, &mut val, &mut du, &mut dv));
-        if let Some((_, jpx)) = sampled {
-            let mut s = 0.0;
-            let mut gram = Matrix2::zeros();
-            let mut b = Vector2::zeros();
-            for ch in 0..c {
-                let r = val[ch] - fref[ch] as f64;
-                s += r * r;
-                if derivatives {
-                    let gr = Vector2::new(du[ch], dv[ch]);
-                    gram += gr * gr.transpose();
-                    b += gr * r;
-                }
-            }
-            out.cost += w * barron0(s, cf);
-            out.valid_features += 1;
-            if derivatives {
-                let rw = w * barron0_weight(s, cf);
-                let jt: Matrix2x6<f64> = jpx;
-                out.h += jt.transpose() * gram * jt * rw;
-                out.g += jt.transpose() * b * rw;
-            }
-        } else {
-            out.cost += w * feature_penalty;
+    let mut out = if points.len() <= ACCUMULATE_CHUNK {
+        ctx.sum(points)
+    } else {
+        use rayon::prelude::*;
+        let parts: Vec<Normal> = points.par_chunks(ACCUMULATE_CHUNK).map(|c| ctx.sum(c)).collect();
+        let mut total = Normal::zero();
+        for p in &parts {
+            total.add(p);
         }
-        // Depth residual.
-        let Some(dmap) = depth else {
-            continue;
-        };
-        let Some((px, jpx)) = J_px_xi(&query.k, &p_cam) else {
-            out.cost += w * depth_penalty;
-            continue;
-        };
-        let (d, grad) = match dmap.try_sample_depth(px.x, px.y, dc.max_discontinuity) {
-            Ok(v) => v,
-            Err(DepthInvalid::Missing) => continue,
-            Err(_) => {
-                out.cost += w * depth_penalty;
-                continue;
-            }
-        };
-        let inv_sigma = 1.0 / dc.sigma;
-        let (r, j) = if dc.depth_jacobian {
-            let j = (jpx.row(0) * grad[0] + jpx.row(1) * grad[1]) - J_z_xi(&p_cam);
-            (d - p_cam.z, j)
-        } else {
-            (d - prep.depth_ref[i], jpx.row(0) * grad[0] + jpx.row(1) * grad[1])
-        };
-        let (r, j) = (r * inv_sigma, j * inv_sigma);
-        let s = r * r;
-        out.cost += w * dc.weight * barron0(s, dc.robust_scale);
-        out.valid_depth += 1;
-        if derivatives {
-            let rw = w * dc.weight * barron0_weight(s, dc.robust_scale);
-            out.h += j.transpose() * j * rw;
-            out.g += j.transpose() * r * rw;
-        }
-    }
+        total
+    };
     let n = points.len().max(1) as f64;
     out.h /= n;
     out.g /= n;
     out.cost /= n;
     out
+}
+
+impl Normal {
+    fn zero() -> Normal {
+        Normal {
+            h: Matrix6::zeros(),
+            g: Vector6::zeros(),
+            cost: 0.0,
+            valid_features: 0,
+            valid_depth: 0,
+        }
+    }
+
+    fn add(&mut self, o: &Normal) {
+        self.h += o.h;
+        self.g += o.g;
+        self.cost += o.cost;
+        self.valid_features += o.valid_features;
+        self.valid_depth += o.valid_depth;
+    }
+}
+
+/// What every chunk of [`accumulate`] reads.
+struct Ctx<'a> {
+    t_cam_obj: &'a Pose,
+    prep: &'a PreparedReference,
+    query: &'a QueryFrame,
+    level: usize,
+    weights: &'a [f64],
+    cfg: &'a AlignConfig,
+    /// The depth settings of this level (`coarse_weight` applied).
+    dc: &'a super::config::DepthConfig,
+    derivatives: bool,
+}
+
+impl Ctx<'_> {
+    /// The unnormalised sums over `points`.
+    fn sum(&self, points: &[usize]) -> Normal {
+        let (prep, query, level, weights, dc, derivatives) = (
+            self.prep,
+            self.query,
+            self.level,
+            self.weights,
+            self.dc,
+            self.derivatives,
+        );
+        let map = &query.features.levels[level].map;
+        let kl = query.level_k(level);
+        let c = prep.channels;
+        let cf = self.cfg.feature_robust_scale;
+        let depth = query.depth.as_ref().filter(|_| dc.enabled && dc.weight > 0.0);
+        let (mut val, mut du, mut dv) = (vec![0.0; c], vec![0.0; c], vec![0.0; c]);
+        let mut out = Normal::zero();
+        let feature_penalty = barron0(4.0, cf);
+        let jump = dc.max_discontinuity / dc.sigma;
+        let depth_penalty = dc.weight * barron0(jump * jump, dc.robust_scale);
+        for &i in points {
+            let w = weights[i];
+            let p_cam = self.t_cam_obj * prep.points_obj[i];
+            // Feature residual.
+            let fref = &prep.features[level][i * c..(i + 1) * c];
+            let sampled =
+                J_px_xi(&kl, &p_cam).filter(|(px, _)| map.sample_with_grad(px.x, px.y, &mut val, &mut du, &mut dv));
+            if let Some((_, jpx)) = sampled {
+                let mut s = 0.0;
+                let mut gram = Matrix2::zeros();
+                let mut b = Vector2::zeros();
+                for ch in 0..c {
+                    let r = val[ch] - fref[ch] as f64;
+                    s += r * r;
+                    if derivatives {
+                        let gr = Vector2::new(du[ch], dv[ch]);
+                        gram += gr * gr.transpose();
+                        b += gr * r;
+                    }
+                }
+                out.cost += w * barron0(s, cf);
+                out.valid_features += 1;
+                if derivatives {
+                    let rw = w * barron0_weight(s, cf);
+                    let jt: Matrix2x6<f64> = jpx;
+                    out.h += jt.transpose() * gram * jt * rw;
+                    out.g += jt.transpose() * b * rw;
+                }
+            } else {
+                out.cost += w * feature_penalty;
+            }
+            // Depth residual.
+            let Some(dmap) = depth else {
+                continue;
+            };
+            let Some((px, jpx)) = J_px_xi(&query.k, &p_cam) else {
+                out.cost += w * depth_penalty;
+                continue;
+            };
+            let (d, grad) = match dmap.try_sample_depth(px.x, px.y, dc.max_discontinuity) {
+                Ok(v) => v,
+                Err(DepthInvalid::Missing) => continue,
+                Err(_) => {
+                    out.cost += w * depth_penalty;
+                    continue;
+                }
+            };
+            let inv_sigma = 1.0 / dc.sigma;
+            let (r, j) = if dc.depth_jacobian {
+                let j = (jpx.row(0) * grad[0] + jpx.row(1) * grad[1]) - J_z_xi(&p_cam);
+                (d - p_cam.z, j)
+            } else {
+                (d - prep.depth_ref[i], jpx.row(0) * grad[0] + jpx.row(1) * grad[1])
+            };
+            let (r, j) = (r * inv_sigma, j * inv_sigma);
+            let s = r * r;
+            out.cost += w * dc.weight * barron0(s, dc.robust_scale);
+            out.valid_depth += 1;
+            if derivatives {
+                let rw = w * dc.weight * barron0_weight(s, dc.robust_scale);
+                out.h += j.transpose() * j * rw;
+                out.g += j.transpose() * r * rw;
+            }
+        }
+        out
+    }
 }
 
 #[cfg(test)]
