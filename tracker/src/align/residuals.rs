@@ -12,6 +12,8 @@
 //!   support contains a 0 (no measurement) or spans a depth step over `max_discontinuity` are masked.
 //! - Gauss–Newton/IRLS: `H = Σ w ρ'(s) JᵀJ`, `g = Σ w ρ'(s) Jᵀr`; cost, `H` and `g` are divided by the number `N` of
 //!   participating points (constant per level), so tolerances do not depend on the point count.
+//! - The sums are formed over fixed chunks of [`ACCUMULATE_CHUNK`] points in parallel (rayon) and the chunks' sums
+//!   added in chunk order, so the result is the same for any number of threads.
 //! - A point whose feature cannot be sampled (behind the camera, outside the map) adds a fixed penalty `ρ_c(4)`
 //!   (the largest distance of unit vectors) and no derivatives, so that leaving the image never lowers the cost.
 //!   A depth sample on a discontinuity or outside the image costs as much as a residual of `max_discontinuity`
