@@ -48,7 +48,7 @@ fn main() {
     // The command runs on a worker of rayon's pool, not on the main thread: the tracker's parallel sections
     // (the LM's point chunks, the reference/query feature join) are then forked and joined inside the pool. Called
     // from outside it, each would hand its work to the pool and sleep until done, a thread wake-up per call, which
-    // the LM's ~100 calls a frame paid in full (measured in results/bench_track.md, 14 Dec, sixth session). The pool's size is
+    // the LM's ~100 calls a frame paid in full (measured: results/README.md, the bench section). The pool's size is
     // rayon's default: RAYON_NUM_THREADS, else one thread per core.
     let result = match rayon::ThreadPoolBuilder::new().build() {
         Ok(pool) => pool.install(|| run(cli.command)),
