@@ -48,7 +48,8 @@ def cracker_views(ycb_root, tmp_path_factory):
     from render_scripts import views
 
     out = tmp_path_factory.mktemp("views") / "003_cracker_box"
+    # 256² pinned: the bounds of the PnP test were measured on views of this size (views' default is 512² now)
     argv = ["--object", "003_cracker_box", "--out", str(out), "--n-views", "100", "--max-texture", "512",
-            "--ycb-root", str(ycb_root)]
+            "--width", "256", "--height", "256", "--ycb-root", str(ycb_root)]
     assert views.main(argv) == 0
     return out
