@@ -131,11 +131,21 @@ def main(argv=None) -> int:
     if meta_path.is_file() and not args.force:
         try:
             old = json.loads(meta_path.read_text())
-            if len(old.get("frames", [])) == len(poses) and all(
-                    (out / f[k]).is_file() for f in old["frames"]
-                    for k in ("file_path", "depth_file_path", "mask_file_path")):
+            # the same request: size, intrinsics, renderer, split and layout (a views folder rendered at another
+            # size, e.g. 256² before the default became 512², is re-rendered, not silently reused)
+            want = {"w": args.width, "h": args.height, "fl_x": float(K[0, 0]), "fl_y": float(K[1, 1]),
+                    "cx": float(K[0, 2] + 0.5), "cy": float(K[1, 2] + 0.5), "renderer": args.renderer,
+                    "split": args.split, "layout": args.layout, "object": args.object}
+            changed = [k for k, v in want.items() if old.get(k) != v]
+            complete = len(old.get("frames", [])) == len(poses) and all(
+                (out / f[k]).is_file() for f in old["frames"]
+                for k in ("file_path", "depth_file_path", "mask_file_path"))
+            if complete and not changed:
                 print(f"views: {out} already complete ({len(poses)} views), skipping (--force to redo)")
                 return 0
+            if changed:
+                print(f"views: {out} holds other views ("
+                      + ", ".join(f"{k} {old.get(k)} -> {want[k]}" for k in changed) + "), re-rendering")
         except (json.JSONDecodeError, KeyError, TypeError):
             pass
     for sub in ("rgb", "mask", "depth"):

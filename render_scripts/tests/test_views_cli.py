@@ -51,6 +51,14 @@ def test_views_layout_and_geometry(renderer, ycb_root, tmp_path):
     mtime = (out / "transforms.json").stat().st_mtime_ns
     assert views.main(argv) == 0
     assert (out / "transforms.json").stat().st_mtime_ns == mtime
+    # a request for another size re-renders instead of reusing the folder
+    if renderer == "pyrender":
+        argv2 = [a for a in argv]
+        argv2[argv2.index("--width") + 1] = "32"
+        assert views.main(argv2) == 0
+        meta2 = json.loads((out / "transforms.json").read_text())
+        assert meta2["w"] == 32
+        assert np.asarray(Image.open(out / meta2["frames"][0]["file_path"])).shape == (40, 32, 3)
 
 
 def test_test_split_is_interleaved_with_train():
