@@ -128,14 +128,14 @@ def main(argv=None) -> int:
     K = intrinsics(args, radius)
     light = lighting.preset(args.lighting, args.ambient)
     meta_path = out / "transforms.json"
+    # What identifies the request in transforms.json: a folder holding other views (e.g. 256² from before the
+    # default became 512²) is re-rendered, not silently reused.
+    want = {"object": args.object, "renderer": args.renderer, "split": args.split, "layout": args.layout,
+            "fl_x": float(K[0, 0]), "fl_y": float(K[1, 1]), "cx": float(K[0, 2] + 0.5), "cy": float(K[1, 2] + 0.5),
+            "w": args.width, "h": args.height}
     if meta_path.is_file() and not args.force:
         try:
             old = json.loads(meta_path.read_text())
-            # the same request: size, intrinsics, renderer, split and layout (a views folder rendered at another
-            # size, e.g. 256² before the default became 512², is re-rendered, not silently reused)
-            want = {"w": args.width, "h": args.height, "fl_x": float(K[0, 0]), "fl_y": float(K[1, 1]),
-                    "cx": float(K[0, 2] + 0.5), "cy": float(K[1, 2] + 0.5), "renderer": args.renderer,
-                    "split": args.split, "layout": args.layout, "object": args.object}
             changed = [k for k, v in want.items() if old.get(k) != v]
             complete = len(old.get("frames", [])) == len(poses) and all(
                 (out / f[k]).is_file() for f in old["frames"]
@@ -201,15 +201,9 @@ def main(argv=None) -> int:
                   f"({dt / (i + 1):.2f} s/view, {dt:.0f} s)", flush=True)
 
     meta = {
-        "object": args.object,
         "model_frame": "Y",
-        "renderer": args.renderer,
-        "split": args.split,
-        "layout": args.layout,
-        "fl_x": float(K[0, 0]), "fl_y": float(K[1, 1]),
-        "cx": float(K[0, 2] + 0.5), "cy": float(K[1, 2] + 0.5),
+        **want,
         "cx_cy_convention": "nerfstudio: pixel centres at i+0.5 (= OpenCV K[0][2]+0.5, K[1][2]+0.5)",
-        "w": args.width, "h": args.height,
         "camera_angle_x": float(2 * np.arctan(args.width / (2 * K[0, 0]))),
         "camera_angle_y": float(2 * np.arctan(args.height / (2 * K[1, 1]))),
         "aabb_scale": 1,
