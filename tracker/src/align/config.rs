@@ -69,6 +69,27 @@ pub struct DepthConfig {
     /// Sensor depth samples whose four bilinear neighbours span more than this (metres) sit on a depth
     /// discontinuity and are masked: their interpolated value and gradient describe no surface.
     pub max_discontinuity: f64,
+    /// Where `∇D` of the depth Jacobian comes from: [`DepthGradient::Query`] (the sensor depth map at `p̂`, the
+    /// paper's eq. 5 as written) or [`DepthGradient::Model`] (the object's own surface there: the depth gradient of
+    /// the plane through the point with the normal the reference render gives it). Default `Model`, measured
+    /// against `Query` (15 Dec notes in `results/basin_notes.md`): real 0050/000629 at 2 cm / 5° (NeRF, 30
+    /// trials) cracker / mustard / drill 97 / 100 / 87 → 100 / 100 / 100 %, at 5 cm / 10° 60 / 50 / 27 → 77 / 77 /
+    /// 43 %; the 600-frame twin tracks in RGB-D lower the jitter of all five objects by 6–39 % and the cracker's
+    /// relocalisations 2 → 0; on noise-free twin depth the two give the same results.
+    pub gradient: DepthGradient,
+}
+
+/// The source of the depth gradient `∇D` in the depth Jacobian ([`DepthConfig::gradient`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DepthGradient {
+    /// The bilinear gradient of the sensor depth map at the projection `p̂`: the exact derivative of the residual,
+    /// but it differentiates the sensor's noise, and that noise is correlated with the residual's own.
+    Query,
+    /// `∂z/∂(u, v) = −z² (n_x/f_x, n_y/f_y) / (n·p)` of the tangent plane at the point (`n` its normal, from the
+    /// reference depth, rotated with the pose): what `∇D_q` is in expectation at the optimum, free of sensor noise
+    /// (Fisher scoring; in ICP terms, the model's normals). Points without a normal use `Query`.
+    Model,
 }
 
 impl Default for DepthConfig {
@@ -81,6 +102,7 @@ impl Default for DepthConfig {
             robust_scale: 1.0,
             depth_jacobian: true,
             max_discontinuity: 0.02,
+            gradient: DepthGradient::Model,
         }
     }
 }

@@ -221,6 +221,9 @@ fn cost_gradient_is_consistent_with_cost_incl_depth() {
     let mut cfg = AlignConfig::default();
     cfg.depth.weight = 1.0;
     cfg.depth.coarse_weight = 1.0;
+    // The exact derivative of the depth residual; `DepthGradient::Model` linearises with the model's surface
+    // instead, which `model_depth_gradient_of_a_rendered_plane_matches_the_depth_maps_own` checks.
+    cfg.depth.gradient = DepthGradient::Query;
     let mut rng = Rng::new(61);
     let pose = perturb(&mut rng, &s.gt, 0.004, 1f64.to_radians());
     let view = s.scene.reference(&s.k, &pose, 12);
@@ -386,6 +389,64 @@ fn ablation_depth_like_a_feature_is_less_precise() {
     let r_full = summary("RGB-D eq. 5", &t_full, 0.001, 0.1);
     let r_abl = summary("RGB-D depth_jacobian = false", &t_abl, 0.001, 0.1);
     assert!(t_abl.median_t() > t_full.median_t() && r_abl <= r_full);
+}
+
+/// `s`'s frame with its depth replaced by the clean depth plus structured-light-like noise: a Gaussian draw of
+/// `sigma` metres per 2×2 block, bilinearly interpolated between block centres (as `render_scripts/sensor.py`
+/// does for the twins), fixed for the frame.
+fn with_block_depth_noise(s: &mut Setup, sigma: f64, seed: u64) {
+    let clean = s.scene.frame(&s.k, &s.gt).depth;
+    let (w, h) = (clean.width, clean.height);
+    let (bw, bh) = (w / 2 + 2, h / 2 + 2);
+    let mut rng = Rng::new(seed);
+    let grid: Vec<f64> = (0..bw * bh).map(|_| sigma * rng.normal()).collect();
+    for y in 0..h {
+        for x in 0..w {
+            let z = clean.pixel(x, y)[0];
+            if z <= 0.0 {
+                s.frame.depth.pixel_mut(x, y)[0] = 0.0;
+                continue;
+            }
+            // block centres at 0.5 + 2i
+            let (gx, gy) = ((x as f64 - 0.5) / 2.0 + 0.5, (y as f64 - 0.5) / 2.0 + 0.5);
+            let (ix, iy) = (gx.floor() as usize, gy.floor() as usize);
+            let (a, b) = (gx - ix as f64, gy - iy as f64);
+            let g = |i: usize, j: usize| grid[j.min(bh - 1) * bw + i.min(bw - 1)];
+            let n = (1.0 - b) * ((1.0 - a) * g(ix, iy) + a * g(ix + 1, iy))
+                + b * ((1.0 - a) * g(ix, iy + 1) + a * g(ix + 1, iy + 1));
+            s.frame.depth.pixel_mut(x, y)[0] = z + n as f32;
+        }
+    }
+}
+
+#[test]
+fn model_depth_gradient_is_more_precise_under_block_depth_noise() {
+    // Structured-light depth noise (2 mm per 2×2 block, fixed per frame): the sensor map's own gradient carries
+    // that noise into the depth Jacobian, correlated with the residual's; the model's surface gradient does not.
+    // Without noise both give the same estimate.
+    let ext = GradientExtractor::default();
+    let mut query = AlignConfig::default();
+    query.depth.gradient = DepthGradient::Query;
+    let mut model = query.clone();
+    model.depth.gradient = DepthGradient::Model;
+    let (mut eq, mut em) = (Vec::new(), Vec::new());
+    for seed in 0..8 {
+        let mut s = setup(None);
+        with_block_depth_noise(&mut s, 0.002, 100 + seed);
+        let tq = run_trials(&s, &ext, &query, true, 4, 8 + seed);
+        let tm = run_trials(&s, &ext, &model, true, 4, 8 + seed);
+        eprintln!(
+            "noise draw {seed}: query {:.4}°, model {:.4}°",
+            tq.errors.iter().map(|e| e.1.to_degrees()).sum::<f64>() / 4.0,
+            tm.errors.iter().map(|e| e.1.to_degrees()).sum::<f64>() / 4.0
+        );
+        eq.extend(tq.errors);
+        em.extend(tm.errors);
+    }
+    let rms = |v: &[(f64, f64)]| (v.iter().map(|e| e.1.to_degrees().powi(2)).sum::<f64>() / v.len() as f64).sqrt();
+    let (rq, rm) = (rms(&eq), rms(&em));
+    eprintln!("rms rotation error: query {rq:.4}°, model {rm:.4}°");
+    assert!(rm < rq, "model gradient {rm:.4}° vs query gradient {rq:.4}°");
 }
 
 #[test]

@@ -102,6 +102,9 @@ pub struct PreparedReference {
     pub weights: Vec<f64>,
     /// Rendered z-depth at each point's reference pixel, metres.
     pub depth_ref: Vec<f64>,
+    /// Unit surface normal at each point, object frame, facing the reference camera, from the rendered depth
+    /// around its reference pixel ([`surface_normal`]); NaN where that depth is missing or not smooth.
+    pub normals_obj: Vec<[f32; 3]>,
     /// Per level: `channels` reference features per point (NaN-free; see `valid`).
     pub features: Vec<Vec<f32>>,
     /// Per level: whether the point's reference feature could be sampled at that level.
@@ -162,6 +165,7 @@ pub struct ViewGeometry {
     key: GeometryKey,
     visible: Vec<Point3<f64>>,
     depth_ref: Vec<f64>,
+    normals_obj: Vec<[f32; 3]>,
     silhouette_distance: Vec<f32>,
 }
 
@@ -193,6 +197,8 @@ impl ViewGeometry {
         let kc = view.crop_k();
         let mut visible = Vec::new();
         let mut depth_ref = Vec::new();
+        let mut normals_obj = Vec::new();
+        let r_obj_cam = view.t_cam_obj.rotation.inverse();
         let mut o = [0.0];
         for p in points_obj {
             let p_cam = view.t_cam_obj * p;
@@ -210,6 +216,15 @@ impl ViewGeometry {
             }
             visible.push(*p);
             depth_ref.push(d);
+            normals_obj.push(
+                match surface_normal(&view.depth, &kc, px.x, px.y, masks.visibility_tol) {
+                    Some(n) => {
+                        let n = r_obj_cam * n;
+                        [n.x as f32, n.y as f32, n.z as f32]
+                    }
+                    None => [f32::NAN; 3],
+                },
+            );
         }
         let inside: Vec<bool> = view
             .opacity
@@ -230,9 +245,43 @@ impl ViewGeometry {
             key: GeometryKey::of(points_obj, masks),
             visible,
             depth_ref,
+            normals_obj,
             silhouette_distance,
         }
     }
+}
+
+/// Half-width, in pixels, of the central differences of [`surface_normal`].
+const NORMAL_STEP_PX: f64 = 1.5;
+
+/// The unit normal (camera frame, facing the camera) of the surface that `depth` (z-depth, camera `k`) shows at
+/// pixel `(u, v)`: the cross product of central differences of the back-projected depth at ±[`NORMAL_STEP_PX`]
+/// along each image axis. `None` when a sample is missing or differs from the centre's depth by more than
+/// `max_jump` per pixel of step (a depth edge, not a surface).
+pub fn surface_normal(
+    depth: &ChannelMap,
+    k: &Intrinsics,
+    u: f64,
+    v: f64,
+    max_jump: f64,
+) -> Option<nalgebra::Vector3<f64>> {
+    let h = NORMAL_STEP_PX;
+    let (z0, _) = depth.sample_depth(u, v, f64::INFINITY)?;
+    let at = |du: f64, dv: f64| -> Option<Point3<f64>> {
+        let (z, _) = depth.sample_depth(u + du, v + dv, f64::INFINITY)?;
+        ((z - z0).abs() <= max_jump * h).then(|| k.backproject(u + du, v + dv, z))
+    };
+    let tu = at(h, 0.0)? - at(-h, 0.0)?;
+    let tv = at(0.0, h)? - at(0.0, -h)?;
+    let n = tu.cross(&tv);
+    let len = n.norm();
+    if len.is_nan() || len <= 0.0 {
+        return None;
+    }
+    let n = n / len;
+    // Facing the camera: the normal points against the ray to the surface.
+    let ray = k.backproject(u, v, 1.0).coords;
+    Some(if n.dot(&ray) > 0.0 { -n } else { n })
 }
 
 impl PreparedReference {
@@ -257,9 +306,10 @@ impl PreparedReference {
                 }
             },
         };
-        let (visible, depth_ref, silhouette_distance) = (
+        let (visible, depth_ref, normals_obj, silhouette_distance) = (
             geo.visible.clone(),
             geo.depth_ref.clone(),
+            geo.normals_obj.clone(),
             geo.silhouette_distance.clone(),
         );
         let kc = view.crop_k();
@@ -293,6 +343,7 @@ impl PreparedReference {
             weights: vec![1.0; visible.len()],
             points_obj: visible,
             depth_ref,
+            normals_obj,
             features,
             valid,
             silhouette_distance,

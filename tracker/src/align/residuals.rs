@@ -8,6 +8,9 @@
 //!   level), at full resolution:
 //!   `r_d = (D_q(π(p_cam)) − z)/σ_d` with `J_d = (∇D_q · J_px_xi − ∂z/∂ξ)/σ_d`, `∂z/∂ξ = [0, 0, 1, y, −x, 0]`;
 //!   with `depth_jacobian = false`: `r_d = (D_q(π(p_cam)) − D_ref,i)/σ_d`, `J_d = ∇D_q · J_px_xi / σ_d`.
+//!   `∇D_q` is the sensor map's bilinear gradient (`DepthGradient::Query`) or, with `DepthGradient::Model`, the
+//!   depth gradient of the point's tangent plane ([`model_depth_gradient`]; the sensor's where the point has no
+//!   normal): the residual is the same, only its linearisation is taken from the model, not from the noise.
 //!   Residual and Jacobian are scaled by the same `1/σ_d`. Cost `λ_d w_i ρ_{c_d}(r_d²)`. Pixels whose bilinear
 //!   support contains a 0 (no measurement) or spans a depth step over `max_discontinuity` are masked.
 //! - Gauss–Newton/IRLS: `H = Σ w ρ'(s) JᵀJ`, `g = Σ w ρ'(s) Jᵀr`; cost, `H` and `g` are divided by the number `N` of
@@ -24,7 +27,7 @@
 use geometry::Pose;
 use nalgebra::{Matrix2, Matrix2x6, Matrix6, Point3, RowVector6, Vector2, Vector6};
 
-use super::config::AlignConfig;
+use super::config::{AlignConfig, DepthGradient};
 use super::query::QueryFrame;
 use super::reference::PreparedReference;
 use super::robust::{barron0, barron0_weight};
@@ -50,6 +53,30 @@ pub struct Normal {
 #[allow(non_snake_case)]
 pub fn J_z_xi(p_cam: &Point3<f64>) -> RowVector6<f64> {
     RowVector6::new(0.0, 0.0, 1.0, p_cam.y, -p_cam.x, 0.0)
+}
+
+/// Smallest `|cos|` of the angle between a normal and its point's viewing ray used by [`model_depth_gradient`]
+/// (78°, where the twins' sensor model starts dropping grazing surfaces): nearer grazing, the plane's depth
+/// gradient grows without bound, so it is held at this angle's.
+pub const MIN_NORMAL_COS: f64 = 0.2;
+
+/// `∂z/∂(u, v)` at `π(p_cam)` of the plane through `p_cam` with normal `R·n_obj` (`DepthGradient::Model`):
+/// `−z² (n_x/f_x, n_y/f_y) / (n·p)`, with `|n·p| ≥ MIN_NORMAL_COS·‖p‖`. `None` when the normal is unknown (NaN).
+pub fn model_depth_gradient(
+    k: &geometry::Intrinsics,
+    r_cam_obj: &nalgebra::Rotation3<f64>,
+    p_cam: &Point3<f64>,
+    n_obj: &[f32; 3],
+) -> Option<[f64; 2]> {
+    if n_obj.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let n = r_cam_obj * nalgebra::Vector3::new(n_obj[0] as f64, n_obj[1] as f64, n_obj[2] as f64);
+    let floor = MIN_NORMAL_COS * p_cam.coords.norm();
+    let np = n.dot(&p_cam.coords);
+    let np = if np.abs() < floor { floor.copysign(np) } else { np };
+    let z2 = p_cam.z * p_cam.z;
+    Some([-z2 * n.x / (k.fx * np), -z2 * n.y / (k.fy * np)])
 }
 
 /// The points taking part at `level`: positive weight, a reference feature there, and at least `margin` level
@@ -225,6 +252,13 @@ impl Ctx<'_> {
                     continue;
                 }
             };
+            let grad = match dc.gradient {
+                DepthGradient::Query => grad,
+                DepthGradient::Model => {
+                    model_depth_gradient(&query.k, &self.t_cam_obj.rotation, &p_cam, &prep.normals_obj[i])
+                        .unwrap_or(grad)
+                }
+            };
             let inv_sigma = 1.0 / dc.sigma;
             let (r, j) = if dc.depth_jacobian {
                 let j = (jpx.row(0) * grad[0] + jpx.row(1) * grad[1]) - J_z_xi(&p_cam);
@@ -263,6 +297,7 @@ mod tests {
             points_obj: vec![Point3::origin(); n],
             weights: vec![1.0; n],
             depth_ref: vec![1.0; n],
+            normals_obj: vec![[0.0, 0.0, -1.0]; n],
             features: vec![vec![0.0; n]; 2],
             valid: vec![vec![true; n]; 2],
             silhouette_distance: vec![2.0, 10.0, 20.0, 30.0],
@@ -281,6 +316,59 @@ mod tests {
         assert_eq!(participating_capped(&prep, 0, &w, 3.0, 12.0), vec![2, 3]);
         assert_eq!(participating_capped(&prep, 1, &w, 3.0, 12.0), vec![2, 3]);
         assert_eq!(participating_capped(&prep, 0, &w, 3.0, f64::INFINITY), vec![3]);
+    }
+
+    #[test]
+    fn model_depth_gradient_of_a_rendered_plane_matches_the_depth_maps_own() {
+        // A tilted plane rendered as z-depth; its normal taken from the map at one pose (`surface_normal`), then
+        // the plane's depth gradient predicted at another pose from that normal rotated with it, against the
+        // bilinear gradient of the plane's map rendered at the second pose.
+        let k = Intrinsics {
+            fx: 520.0,
+            fy: 530.0,
+            cx: 150.3,
+            cy: 118.7,
+            width: 300,
+            height: 240,
+        };
+        let render = |t_cam_obj: &Pose| {
+            // The object-frame plane z_obj = 0.3 x_obj − 0.2 y_obj (normal ∝ (−0.3, 0.2, 1)).
+            let n_obj = nalgebra::Vector3::new(-0.3, 0.2, 1.0).normalize();
+            let n = t_cam_obj.rotation * n_obj;
+            let c = n.dot(&t_cam_obj.translation.vector);
+            let mut d = crate::lie::ChannelMap::zeros(300, 240, 1);
+            for y in 0..240 {
+                for x in 0..300 {
+                    let m = k.backproject(x as f64, y as f64, 1.0).coords;
+                    d.pixel_mut(x, y)[0] = (c / n.dot(&m)) as f32;
+                }
+            }
+            d
+        };
+        let pose_ref = Pose::from_parts(
+            nalgebra::Translation3::new(0.01, -0.02, 0.8),
+            crate::lie::exp_so3(&nalgebra::Vector3::new(0.2, -0.1, 0.05)),
+        );
+        let pose = left_perturb(&Tangent::new(0.004, 0.003, -0.005, 0.03, -0.02, 0.04), &pose_ref);
+        let (d_ref, d_now) = (render(&pose_ref), render(&pose));
+        let mut rng = Rng::new(7);
+        for _ in 0..20 {
+            let (u, v) = (rng.uniform(60.0, 240.0), rng.uniform(60.0, 180.0));
+            let z = d_ref.sample_depth(u, v, f64::INFINITY).unwrap().0;
+            let p_obj = pose_ref.inverse() * k.backproject(u, v, z);
+            let n_cam = crate::align::reference::surface_normal(&d_ref, &k, u, v, 0.003).expect("a smooth plane");
+            let n_obj = pose_ref.rotation.inverse() * n_cam;
+            let n_obj = [n_obj.x as f32, n_obj.y as f32, n_obj.z as f32];
+            let p_cam = pose * p_obj;
+            let g = model_depth_gradient(&k, &pose.rotation, &p_cam, &n_obj).unwrap();
+            let px = crate::lie::camera::project(&k, &p_cam).unwrap();
+            let (_, want) = d_now.sample_depth(px.x, px.y, f64::INFINITY).unwrap();
+            let err = ((g[0] - want[0]).powi(2) + (g[1] - want[1]).powi(2)).sqrt() / (want[0].hypot(want[1]));
+            assert!(err < 0.01, "relative error {err}: {g:?} vs {want:?}");
+        }
+        // No normal: no model gradient (the caller falls back to the sensor's).
+        let p = Point3::new(0.0, 0.0, 1.0);
+        assert!(model_depth_gradient(&k, &pose.rotation, &p, &[f32::NAN; 3]).is_none());
     }
 
     #[test]
