@@ -191,6 +191,39 @@ pub struct AlignConfig {
     /// Give each pyramid level its own query region, the margin scaled by its stride ([`super::roi`]): the fine
     /// levels, which cost the most, then cover much less than the coarse level's context.
     pub query_roi_per_level: bool,
+    /// A motion prior on every level but the finest: their cost gains `w_t‖t − t₀‖² + w_r‖log(R R₀ᵀ)‖²`, the
+    /// deviation of the object's pose from the pass's start `T₀` (camera frame), with `w_t` this field's
+    /// `translation` (cost per point per m²) and `w_r` its `rotation` (per rad²). The coarse levels, whose cost
+    /// along the viewing ray can be nearly flat in RGB, then cannot slide the estimate far away; the finest level
+    /// is left free, so the prior does not bias the result it converges to. Only without a depth term (RGB, or
+    /// depth switched off): depth observes the distance along the ray at every level, and with depth the prior
+    /// cost the synthetic single-pass check 95 → 90 % at the RGB-D cache thresholds. `None` = no prior. Default
+    /// [`MotionPrior::default`] (14 Dec, seventh session; `results/basin_notes.md`, "A motion prior on the coarse
+    /// levels"): over the 600-frame twin tracks in RGB the relocalisations fall 613 → 60 (cracker 4 → 0, mustard
+    /// 9 → 0, bleach 599 → 60) and ADD < 15 % averages 0.932 → 0.993, while the twin check is unchanged.
+    pub coarse_motion_prior: Option<MotionPrior>,
+}
+
+/// Weights of [`AlignConfig::coarse_motion_prior`]. The defaults were set from the cost's slope, not tuned: along
+/// the viewing ray the stride-4 RGB cost of the mustard (twin 0052/52, reference at the GT) falls by about 0.003 per
+/// 10 cm (0.03 per m), so `w_t = 2` per m² outweighs it beyond ~1 cm of travel, while the lateral and fine-level
+/// curvatures (tens per m²) are barely touched; `w_r = 0.1` per rad² gives 3° about the weight of 1 cm.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MotionPrior {
+    /// `w_t`, cost per point per square metre of translation from the start.
+    pub translation: f64,
+    /// `w_r`, cost per point per square radian of rotation from the start.
+    pub rotation: f64,
+}
+
+impl Default for MotionPrior {
+    fn default() -> Self {
+        MotionPrior {
+            translation: 2.0,
+            rotation: 0.1,
+        }
+    }
 }
 
 impl Default for AlignConfig {
@@ -206,6 +239,7 @@ impl Default for AlignConfig {
             query_roi_margin: Some(48),
             query_roi_slack: 8,
             query_roi_per_level: true,
+            coarse_motion_prior: Some(MotionPrior::default()),
         }
     }
 }

@@ -479,6 +479,7 @@ fn single_pass_precision_vs_reference_offset() {
         (0.01, 3.0),
     ] {
         let mut rates = [0.0; 2];
+        let mut worst = [(0.0f64, 0.0f64); 2];
         for (j, rgbd) in [false, true].into_iter().enumerate() {
             let depth = rgbd.then(|| s.frame.depth.clone());
             let query = QueryFrame::without_features(s.frame.rgb.clone(), depth, s.k);
@@ -493,13 +494,21 @@ fn single_pass_precision_vs_reference_offset() {
                 t.errors.push(pose_distance(&rep.pose, &s.gt));
             }
             rates[j] = if rgbd { t.rate(0.001, 0.1) } else { t.rate(0.002, 0.2) };
+            worst[j] = t
+                .errors
+                .iter()
+                .fold((0.0, 0.0), |(a, b), e| (e.0.max(a), e.1.to_degrees().max(b)));
         }
         eprintln!(
-            "reference {:.1} mm / {:.2}° off, one pass: RGB {:.0}% (2 mm/0.2°), RGB-D {:.0}% (1 mm/0.1°)",
+            "reference {:.1} mm / {:.2}° off, one pass: RGB {:.0}% (2 mm/0.2°; worst {:.2} mm / {:.3}°), RGB-D {:.0}% (1 mm/0.1°; worst {:.2} mm / {:.3}°)",
             dt * 1e3,
             dr_deg,
             rates[0] * 100.0,
-            rates[1] * 100.0
+            worst[0].0 * 1e3,
+            worst[0].1,
+            rates[1] * 100.0,
+            worst[1].0 * 1e3,
+            worst[1].1,
         );
         if dt == cache.max_translation {
             at_default = (rates[0], rates[1]);
@@ -572,4 +581,25 @@ fn bench_track_640x480() {
             );
         }
     }
+}
+
+#[test]
+fn coarse_motion_prior_keeps_rgb_convergence_and_leaves_rgbd_alone() {
+    // The prior acts on the coarse levels only, so the finest level still reaches the optimum from the usual
+    // starts; with a depth term it is not applied at all.
+    let s = setup(None);
+    let cfg = AlignConfig::default();
+    assert_eq!(cfg.coarse_motion_prior, Some(MotionPrior::default()));
+    let ext = GradientExtractor::default();
+    let rgb = run_trials(&s, &ext, &cfg, false, 40, 1);
+    let r_rgb = summary("RGB with the coarse motion prior", &rgb, 0.002, 0.2);
+    assert!(r_rgb >= 0.95, "RGB {r_rgb}");
+    let mut off = cfg.clone();
+    off.coarse_motion_prior = None;
+    let rgb_off = run_trials(&s, &ext, &off, false, 10, 3);
+    let rgb_on = run_trials(&s, &ext, &cfg, false, 10, 3);
+    assert_ne!(rgb_on.errors, rgb_off.errors, "the prior acts in RGB");
+    let rgbd_on = run_trials(&s, &ext, &cfg, true, 10, 2);
+    let rgbd_off = run_trials(&s, &ext, &off, true, 10, 2);
+    assert_eq!(rgbd_on.errors, rgbd_off.errors, "no prior with a depth term");
 }

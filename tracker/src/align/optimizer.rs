@@ -17,7 +17,7 @@ use std::time::Instant;
 
 use geometry::Pose;
 
-use super::config::AlignConfig;
+use super::config::{AlignConfig, MotionPrior};
 use super::query::QueryFrame;
 use super::reference::PreparedReference;
 use super::report::{AlignReport, LevelReport, Termination};
@@ -25,6 +25,7 @@ use super::residuals::{accumulate, participating_capped};
 use super::solve::{damped_step, SolveMethod};
 use crate::lie::camera::project;
 use crate::lie::se3::{left_perturb, tangent_omega, tangent_t};
+use crate::lie::so3::{hat, log_so3};
 
 /// Inputs the optimizer cannot work with.
 #[derive(Debug, thiserror::Error)]
@@ -173,7 +174,14 @@ pub fn align(
         } else {
             occlusion_weights(prep, query, &pose, cfg).0
         };
-        let (new_pose, report) = optimize_level(prep, query, level, &weights, &pose, cap, cfg);
+        // The prior is for the direction RGB cannot see (along the viewing ray); a depth term observes it.
+        let has_depth = query.depth.is_some() && cfg.depth.enabled && cfg.depth.weight > 0.0;
+        let prior = cfg
+            .coarse_motion_prior
+            .as_ref()
+            .filter(|_| level + 1 < n_levels && !has_depth)
+            .map(|m| (init, m));
+        let (new_pose, report) = optimize_level(prep, query, level, &weights, &pose, cap, cfg, prior);
         pose = new_pose;
         levels.push(report);
     }
@@ -194,7 +202,27 @@ pub fn align(
     })
 }
 
-/// One level of LM; returns the pose reached and the level's report.
+/// Adds the motion prior `w_t‖t − t₀‖² + w_r‖log(R R₀ᵀ)‖²` ([`AlignConfig::coarse_motion_prior`]) at `pose` to
+/// `n` (cost, and the Gauss–Newton `H`, `g` in the residuals' convention: cost = rᵀr, g = Jᵀr, H = JᵀJ), with the
+/// first-order Jacobian of the deviation under a left perturbation: `∂t/∂δ = [I | −[t]×]`, `∂ω/∂δ = [0 | I]`.
+fn add_motion_prior(n: &mut super::residuals::Normal, pose: &Pose, anchor: &Pose, prior: &MotionPrior) {
+    let dt = pose.translation.vector - anchor.translation.vector;
+    let dw = log_so3(&(pose.rotation * anchor.rotation.inverse()));
+    n.cost += prior.translation * dt.norm_squared() + prior.rotation * dw.norm_squared();
+    let mut jt = nalgebra::Matrix3x6::zeros();
+    jt.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&nalgebra::Matrix3::identity());
+    jt.fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&(-hat(&pose.translation.vector)));
+    let mut jw = nalgebra::Matrix3x6::zeros();
+    jw.fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&nalgebra::Matrix3::identity());
+    n.h += jt.transpose() * jt * prior.translation + jw.transpose() * jw * prior.rotation;
+    n.g += jt.transpose() * dt * prior.translation + jw.transpose() * dw * prior.rotation;
+}
+
+/// One level of LM; returns the pose reached and the level's report. `prior`: the motion prior's anchor and weights.
+#[allow(clippy::too_many_arguments)]
 fn optimize_level(
     prep: &PreparedReference,
     query: &QueryFrame,
@@ -203,11 +231,19 @@ fn optimize_level(
     init: &Pose,
     max_iterations: usize,
     cfg: &AlignConfig,
+    prior: Option<(&Pose, &MotionPrior)>,
 ) -> (Pose, LevelReport) {
     let t0 = Instant::now();
     let lm = &cfg.lm;
     let cap = cfg.masks.silhouette_margin_max_px.unwrap_or(f64::INFINITY);
     let points = participating_capped(prep, level, weights, cfg.masks.silhouette_margin, cap);
+    let eval = |pose: &Pose| {
+        let mut n = accumulate(pose, prep, query, level, &points, weights, cfg, true);
+        if let Some((anchor, m)) = prior {
+            add_motion_prior(&mut n, pose, anchor, m);
+        }
+        n
+    };
     let mut report = LevelReport {
         stride: prep.strides[level],
         iterations: 0,
@@ -222,7 +258,7 @@ fn optimize_level(
         seconds: 0.0,
     };
     let mut pose = *init;
-    let mut cur = accumulate(&pose, prep, query, level, &points, weights, cfg, true);
+    let mut cur = eval(&pose);
     report.initial_cost = cur.cost;
     if points.len() < lm.min_points || cur.valid_features < lm.min_points {
         report.final_cost = cur.cost;
@@ -249,7 +285,7 @@ fn optimize_level(
         let small =
             tangent_t(&delta).norm() < lm.step_tol_translation && tangent_omega(&delta).norm() < lm.step_tol_rotation;
         let candidate = left_perturb(&delta, &pose);
-        let next = accumulate(&candidate, prep, query, level, &points, weights, cfg, true);
+        let next = eval(&candidate);
         if next.cost < cur.cost {
             pose = candidate;
             cur = next;
@@ -277,4 +313,64 @@ fn optimize_level(
     report.valid_depth = cur.valid_depth;
     report.seconds = t0.elapsed().as_secs_f64();
     (pose, report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lie::exp_so3;
+    use crate::lie::testing::Rng;
+    use nalgebra::{Translation3, Vector3, Vector6};
+
+    #[test]
+    fn motion_prior_gradient_matches_its_cost() {
+        // d(cost)/dδ = 2·g for the left perturbation, as for the residual terms; and H = JᵀWJ ≥ 0.
+        let mut rng = Rng::new(5);
+        let prior = MotionPrior {
+            translation: 3.0,
+            rotation: 0.2,
+        };
+        for _ in 0..10 {
+            let anchor = Pose::from_parts(
+                Translation3::new(rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), rng.uniform(0.5, 1.2)),
+                exp_so3(&(rng.unit_vector() * rng.uniform(0.0, 2.0))),
+            );
+            let pose = left_perturb(
+                &Vector6::new(
+                    rng.uniform(-0.02, 0.02),
+                    rng.uniform(-0.02, 0.02),
+                    rng.uniform(-0.02, 0.02),
+                    rng.uniform(-0.05, 0.05),
+                    rng.uniform(-0.05, 0.05),
+                    rng.uniform(-0.05, 0.05),
+                ),
+                &anchor,
+            );
+            let at = |p: &Pose| {
+                let mut n = super::super::residuals::Normal::zero();
+                add_motion_prior(&mut n, p, &anchor, &prior);
+                n
+            };
+            let n0 = at(&pose);
+            let mut num = Vector6::zeros();
+            for k in 0..6 {
+                let h = 1e-6;
+                let mut xi = Vector6::zeros();
+                xi[k] = h;
+                let cp = at(&left_perturb(&xi, &pose)).cost;
+                xi[k] = -h;
+                let cm = at(&left_perturb(&xi, &pose)).cost;
+                num[k] = (cp - cm) / (2.0 * h);
+            }
+            // The rotation part uses ∂ω/∂δ ≈ I (exact at the anchor): a few per cent off at 0.05 rad.
+            let err = (num - n0.g * 2.0).norm() / num.norm();
+            assert!(err < 0.05, "relative error {err}: {num:?} vs {:?}", n0.g * 2.0);
+            assert!(n0.h.symmetric_eigen().eigenvalues.min() >= -1e-12);
+        }
+        // At the anchor: no cost, no gradient.
+        let a = Pose::from_parts(Translation3::new(0.0, 0.0, 1.0), exp_so3(&Vector3::new(0.1, 0.2, 0.3)));
+        let mut n = super::super::residuals::Normal::zero();
+        add_motion_prior(&mut n, &a, &a, &prior);
+        assert!(n.cost.abs() < 1e-15 && n.g.norm() < 1e-15);
+    }
 }

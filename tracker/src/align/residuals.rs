@@ -152,7 +152,7 @@ pub fn accumulate(
 }
 
 impl Normal {
-    fn zero() -> Normal {
+    pub(crate) fn zero() -> Normal {
         Normal {
             h: Matrix6::zeros(),
             g: Vector6::zeros(),
