@@ -279,11 +279,14 @@ pub enum Ablation {
     /// as-is; the paper's central claim). No cache (the keyframes are the cache) and no compositing (the frame's
     /// pixels at the keyframe's image coordinates are not what lies behind the object there).
     StaticKeyframe,
+    /// No motion prior on the coarse levels in RGB (`AlignConfig::coarse_motion_prior = None`): they may slide
+    /// along the viewing ray, where their cost is nearly flat.
+    NoMotionPrior,
 }
 
 impl Ablation {
     /// Every ablation.
-    pub const ALL: [Ablation; 7] = [
+    pub const ALL: [Ablation; 8] = [
         Ablation::DepthJacobianOff,
         Ablation::NoOcclusion,
         Ablation::NoCache,
@@ -291,6 +294,7 @@ impl Ablation {
         Ablation::NoRobust,
         Ablation::MeshTemplate,
         Ablation::StaticKeyframe,
+        Ablation::NoMotionPrior,
     ];
 
     /// The kebab-case name (also the suffix of the method name in the records: `pixtrack+no-cache`).
@@ -303,6 +307,7 @@ impl Ablation {
             Ablation::NoRobust => "no-robust",
             Ablation::MeshTemplate => "mesh-template",
             Ablation::StaticKeyframe => "static-keyframe",
+            Ablation::NoMotionPrior => "no-motion-prior",
         }
     }
 
@@ -326,6 +331,7 @@ impl Ablation {
                 cfg.cache = None;
                 cfg.align.composite_background = false;
             }
+            Ablation::NoMotionPrior => cfg.align.coarse_motion_prior = None,
         }
     }
 }
