@@ -640,6 +640,25 @@ mod tests {
     use crate::run::{run_eval, EvalConfig, Quiet, TrackJob};
 
     #[test]
+    fn every_ablation_parses_back_and_changes_the_config() {
+        for a in Ablation::ALL {
+            assert_eq!(Ablation::parse(a.name()), Some(a));
+            let mut cfg = PixTrackConfig::default();
+            a.apply(&mut cfg);
+            assert_ne!(
+                serde_json::to_value(&cfg).unwrap(),
+                serde_json::to_value(PixTrackConfig::default()).unwrap(),
+                "{} changes nothing",
+                a.name()
+            );
+        }
+        let mut cfg = PixTrackConfig::default();
+        Ablation::NoMotionPrior.apply(&mut cfg);
+        assert!(cfg.align.coarse_motion_prior.is_none());
+        assert!(Ablation::parse("no-such-ablation").is_none());
+    }
+
+    #[test]
     fn roi_margin_covers_the_coarsest_level() {
         // The default pyramid keeps the measured 48 px; a stride-8 level needs twice that; off stays off.
         assert_eq!(roi_margin_for(Some(48), &[4, 2, 1]), Some(48));
