@@ -176,7 +176,7 @@ fn repoint(a: PointsArgs) -> Result<()> {
     asset.points = select_points(&asset.baked, &views, &pcfg);
     asset.manifest.points_config = pcfg;
     asset.manifest.diameter_m = asset.points.diameter();
-    asset.save(&a.asset)?;
+    asset.save_points(&a.asset)?;
     println!(
         "{}: {} surface points from {} views in {:.1} s",
         asset.manifest.object,

@@ -200,6 +200,12 @@ impl ObjectAsset {
             }),
             &[&blob::i32_bytes(&b.index), b.vertices.as_flattened()],
         )?;
+        self.save_points(dir)
+    }
+
+    /// Rewrites only `points.json` and `manifest.json` (after re-selecting the points; the NeRF and the baked grid
+    /// on disk are left as they are, which also keeps files shared between asset folders untouched).
+    pub fn save_points(&self, dir: &Path) -> Result<(), NerfError> {
         let pts_path = dir.join("points.json");
         let pts = serde_json::to_string(&json!({"format_version": FORMAT_VERSION, "points": self.points}))
             .map_err(|e| NerfError::corrupt(&pts_path, "points", e.to_string()))?;
@@ -389,6 +395,32 @@ pub(crate) mod tests {
         let mp = dir.join("manifest.json");
         let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&mp).unwrap()).unwrap();
         std::fs::write(&mp, serde_json::to_string(&with_version(&m)).unwrap()).unwrap();
+    }
+
+    #[test]
+    fn save_points_rewrites_points_and_manifest_only() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut a = tiny_asset();
+        a.save(dir.path()).unwrap();
+        // Mark the grids on disk: save_points must not rewrite them.
+        for f in ["baked.bin", "hashgrid.bin"] {
+            std::fs::write(dir.path().join(f), b"left alone").unwrap();
+        }
+        a.points.points[0] = [0.03, -0.01, 0.0];
+        a.manifest.diameter_m = 0.25;
+        a.save_points(dir.path()).unwrap();
+        for f in ["baked.bin", "hashgrid.bin"] {
+            assert_eq!(
+                std::fs::read(dir.path().join(f)).unwrap(),
+                b"left alone",
+                "{f} was rewritten"
+            );
+        }
+        let text = std::fs::read_to_string(dir.path().join("points.json")).unwrap();
+        assert!(text.contains("0.03"), "points.json has the new points");
+        let m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.path().join("manifest.json")).unwrap()).unwrap();
+        assert_eq!(m["diameter_m"], json!(0.25));
     }
 
     #[test]
