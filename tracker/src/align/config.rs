@@ -79,6 +79,13 @@ pub struct DepthConfig {
     pub gradient: DepthGradient,
 }
 
+impl DepthConfig {
+    /// Whether the depth term takes part (with these settings, given a frame with depth).
+    pub fn active(&self) -> bool {
+        self.enabled && self.weight > 0.0
+    }
+}
+
 /// The source of the depth gradient `∇D` in the depth Jacobian ([`DepthConfig::gradient`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -175,7 +175,7 @@ pub fn align(
             occlusion_weights(prep, query, &pose, cfg).0
         };
         // The prior is for the direction RGB cannot see (along the viewing ray); a depth term observes it.
-        let has_depth = query.depth.is_some() && cfg.depth.enabled && cfg.depth.weight > 0.0;
+        let has_depth = query.depth.is_some() && cfg.depth.active();
         let prior = cfg
             .coarse_motion_prior
             .as_ref()

@@ -199,7 +199,7 @@ impl Ctx<'_> {
         let kl = query.level_k(level);
         let c = prep.channels;
         let cf = self.cfg.feature_robust_scale;
-        let depth = query.depth.as_ref().filter(|_| dc.enabled && dc.weight > 0.0);
+        let depth = query.depth.as_ref().filter(|_| dc.active());
         let (mut val, mut du, mut dv) = (vec![0.0; c], vec![0.0; c], vec![0.0; c]);
         let mut out = Normal::zero();
         let feature_penalty = barron0(4.0, cf);
@@ -318,19 +318,24 @@ mod tests {
         assert_eq!(participating_capped(&prep, 0, &w, 3.0, f64::INFINITY), vec![3]);
     }
 
-    #[test]
-    fn model_depth_gradient_of_a_rendered_plane_matches_the_depth_maps_own() {
-        // A tilted plane rendered as z-depth; its normal taken from the map at one pose (`surface_normal`), then
-        // the plane's depth gradient predicted at another pose from that normal rotated with it, against the
-        // bilinear gradient of the plane's map rendered at the second pose.
-        let k = Intrinsics {
+    /// A 300×240 camera with fx ≠ fy and an off-centre principal point, for the depth-map tests.
+    fn camera_300x240() -> Intrinsics {
+        Intrinsics {
             fx: 520.0,
             fy: 530.0,
             cx: 150.3,
             cy: 118.7,
             width: 300,
             height: 240,
-        };
+        }
+    }
+
+    #[test]
+    fn model_depth_gradient_of_a_rendered_plane_matches_the_depth_maps_own() {
+        // A tilted plane rendered as z-depth; its normal taken from the map at one pose (`surface_normal`), then
+        // the plane's depth gradient predicted at another pose from that normal rotated with it, against the
+        // bilinear gradient of the plane's map rendered at the second pose.
+        let k = camera_300x240();
         let render = |t_cam_obj: &Pose| {
             // The object-frame plane z_obj = 0.3 x_obj − 0.2 y_obj (normal ∝ (−0.3, 0.2, 1)).
             let n_obj = nalgebra::Vector3::new(-0.3, 0.2, 1.0).normalize();
@@ -374,14 +379,7 @@ mod tests {
     #[test]
     fn depth_jacobian_matches_finite_differences() {
         // A smooth synthetic depth map; the depth residual D(π(exp(ξ)T p)) − z(exp(ξ)T p) against its Jacobian.
-        let k = Intrinsics {
-            fx: 520.0,
-            fy: 530.0,
-            cx: 150.3,
-            cy: 118.7,
-            width: 300,
-            height: 240,
-        };
+        let k = camera_300x240();
         let mut d = crate::lie::ChannelMap::zeros(300, 240, 1);
         for y in 0..240 {
             for x in 0..300 {
