@@ -44,8 +44,8 @@ struct PointsArgs {
     /// The training views folder the asset was trained on.
     #[arg(long)]
     views: PathBuf,
-    /// Number of surface points to keep. Default: the current default of `nerf train` (4000 since 14 Dec, fifth
-    /// session; assets trained before hold 1500), so that re-pointing brings an old asset up to date.
+    /// Number of surface points to keep. Default: the current default of `nerf train` (8000 since 14 Dec, eighth
+    /// session; 4000 from the fifth, 1500 before), so that re-pointing brings an old asset up to date.
     #[arg(long)]
     n_points: Option<usize>,
     /// Lift with the NeRF's rendered depth even where the views have depth (the behaviour before 14 Dec).

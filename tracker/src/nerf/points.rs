@@ -60,7 +60,7 @@ fn max_view_depth_gap_default() -> f64 {
 impl Default for PointsConfig {
     fn default() -> Self {
         PointsConfig {
-            n_points: 4000,
+            n_points: 8000,
             min_opacity: 0.99,
             min_gradient: 0.04,
             min_surface_alpha: 0.05,
