@@ -145,7 +145,7 @@ fn views(a: &[String]) -> anyhow::Result<()> {
             let (renderer, _) = method.template(object, &cfg_of(t))?;
             let (_, points) = method.template(object, &cfg_of(tp))?;
             let tracker = harness::pixtrack::PixTrack::new(renderer, points, &cfg_of(t), mode);
-            let (mut dr, mut dt) = (Vec::new(), Vec::new());
+            let (mut dr, mut dt, mut along) = (Vec::new(), Vec::new(), Vec::new());
             for i in 0..n.min(set.len()) {
                 let img = set.load(i)?;
                 let gt = set.pose(i);
@@ -168,16 +168,21 @@ fn views(a: &[String]) -> anyhow::Result<()> {
                 let r = tracker.refine_from(&q, &gt)?;
                 dr.push(harness::metrics::rotation_error_deg(&r.pose, &gt));
                 dt.push(harness::metrics::translation_error_m(&r.pose, &gt) * 1000.0);
+                // signed error along the GT's viewing ray, relative to the distance (+ = too far)
+                let g = gt.translation.vector;
+                along.push((r.pose.translation.vector - g).dot(&g) / g.norm_squared() * 100.0);
             }
             dr.sort_by(|a, b| a.total_cmp(b));
             dt.sort_by(|a, b| a.total_cmp(b));
+            along.sort_by(|a, b| a.total_cmp(b));
             println!(
-                "render {t:?} points {tp:?} {mode:?}: from the GT of {} views, median Δr {:.3}° (max {:.3}), median Δt {:.3} mm (max {:.3})",
+                "render {t:?} points {tp:?} {mode:?}: from the GT of {} views, median Δr {:.3}° (max {:.3}), median Δt {:.3} mm (max {:.3}), median along the ray {:+.3} % of the distance",
                 dr.len(),
                 dr[dr.len() / 2],
                 dr[dr.len() - 1],
                 dt[dt.len() / 2],
-                dt[dt.len() - 1]
+                dt[dt.len() - 1],
+                along[along.len() / 2]
             );
         }
     }
