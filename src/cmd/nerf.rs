@@ -61,6 +61,10 @@ struct RebakeArgs {
     /// Fine cells per brick side (default: BakeConfig's).
     #[arg(long)]
     brick: Option<usize>,
+    /// Ray-marching step of the baked grid, in the unit cube (default: the step the NeRF was trained with, e.g.
+    /// 1/256 = 0.00390625). A finer step lets rays stop nearer the front of the NeRF's soft surface shell.
+    #[arg(long)]
+    march_step: Option<f32>,
 }
 
 #[derive(clap::Args)]
@@ -141,7 +145,14 @@ fn rebake(a: RebakeArgs) -> Result<()> {
     if let Some(b) = a.brick {
         cfg.brick = b.clamp(1, 16);
     }
-    asset.baked = BakedGrid::bake(&asset.model, &cfg);
+    let mut model = asset.model.clone();
+    if let Some(step) = a.march_step {
+        if !(step > 0.0 && step <= 0.1) {
+            bail!("--march-step {step}: must be in (0, 0.1] (a fraction of the unit cube)");
+        }
+        model.march.step = step;
+    }
+    asset.baked = BakedGrid::bake(&model, &cfg);
     asset.manifest.bake_config = cfg;
     asset.manifest.format_version = tracker::nerf::FORMAT_VERSION;
     asset.save(&a.asset)?;
