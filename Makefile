@@ -114,7 +114,7 @@ NERF_BIN   = $(RELEASE_BIN)
 NERF_BENCH_OBJECTS ?= 003_cracker_box 004_sugar_box 006_mustard_bottle 021_bleach_cleanser 035_power_drill
 NERF_BENCH_ARGS    ?= --reps 1
 
-.PHONY: nerf nerf-train nerf-eval nerf-points bench-nerf
+.PHONY: nerf nerf-train nerf-eval nerf-points nerf-rebake bench-nerf
 
 nerf: views nerf-train nerf-eval ## views + NeRF asset + held-out evaluation of $(OBJ) into $(NERF_DIR)/$(OBJ)
 
@@ -126,6 +126,9 @@ nerf-eval: build-release ## evaluate $(NERF_DIR)/$(OBJ) on work/objects/$(OBJ)/v
 
 nerf-points: build-release ## re-select the surface points of $(NERF_DIR)/$(OBJ) from its views with the current code (keeps the NeRF)
 	$(NERF_BIN) nerf points --asset $(NERF_DIR)/$(OBJ) --views work/objects/$(OBJ)/views
+
+nerf-rebake: build-release ## re-bake the grid of $(NERF_DIR)/$(OBJ) with the current baking code (keeps the NeRF and the points; grids baked before 14 Dec, eighth session, march at the training step, now half of it)
+	$(NERF_BIN) nerf rebake --asset $(NERF_DIR)/$(OBJ)
 
 bench-nerf: build-release ## NeRF benchmarks (medians): box training time to quality; per asset in $(NERF_DIR): load, baked crop render
 	$(NERF_BIN) nerf bench $(NERF_BENCH_ARGS)

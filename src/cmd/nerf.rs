@@ -61,10 +61,10 @@ struct RebakeArgs {
     /// Fine cells per brick side (default: BakeConfig's).
     #[arg(long)]
     brick: Option<usize>,
-    /// Ray-marching step of the baked grid, in the unit cube (default: the step the NeRF was trained with, e.g.
-    /// 1/256 = 0.00390625). A finer step lets rays stop nearer the front of the NeRF's soft surface shell.
+    /// Render the baked grid with the NeRF's training step divided by this (default: BakeConfig's, 2; grids baked
+    /// before 14 Dec, eighth session, used 1). A finer step lets rays stop nearer the front of the surface.
     #[arg(long)]
-    march_step: Option<f32>,
+    step_divisor: Option<u32>,
 }
 
 #[derive(clap::Args)]
@@ -145,22 +145,23 @@ fn rebake(a: RebakeArgs) -> Result<()> {
     if let Some(b) = a.brick {
         cfg.brick = b.clamp(1, 16);
     }
-    let mut model = asset.model.clone();
-    if let Some(step) = a.march_step {
-        if !(step > 0.0 && step <= 0.1) {
-            bail!("--march-step {step}: must be in (0, 0.1] (a fraction of the unit cube)");
+    if let Some(d) = a.step_divisor {
+        if !(1..=16).contains(&d) {
+            bail!("--step-divisor {d}: must be 1 to 16");
         }
-        model.march.step = step;
+        cfg.step_divisor = d;
     }
-    asset.baked = BakedGrid::bake(&model, &cfg);
+    asset.baked = BakedGrid::bake(&asset.model, &cfg);
     asset.manifest.bake_config = cfg;
     asset.manifest.format_version = tracker::nerf::FORMAT_VERSION;
     asset.save(&a.asset)?;
     println!(
-        "{}: re-baked {} bricks in {:.1} s",
+        "{}: re-baked {} bricks in {:.1} s, marching step {} of the unit cube (training step / {})",
         asset.manifest.object,
         asset.baked.n_bricks(),
-        t.elapsed().as_secs_f64()
+        t.elapsed().as_secs_f64(),
+        asset.baked.march.step,
+        cfg.step_divisor
     );
     Ok(())
 }

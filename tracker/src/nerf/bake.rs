@@ -11,7 +11,10 @@
 //! holding `x`, then `s = S_LO + q (S_MAX − S_LO)/255`, `σ = exp(s)`. A brick whose largest vertex opacity
 //! `1 − exp(−σ δ)` is below `alpha_threshold` is dropped (treated as empty space), and so is a cell deeper than
 //! `shell` cells inside the occupied region (no ray that stops at `T < t_stop` reaches it). Rendering marches as
-//! in training ([`super::render`]), accelerated by [`super::baked_march`].
+//! in training ([`super::render`]), accelerated by [`super::baked_march`], with the training step divided by
+//! `step_divisor`: on the sample lattice a ray stops on average half a step behind the front of the surface, and the
+//! colour it returns comes from there, which on a curved surface draws the texture slightly inward (the object
+//! looks smaller, and RGB tracking moves it toward the camera; measured in `results/basin_notes.md`).
 
 use super::baked_march::{self, Accel};
 use super::field::{density, sigmoid, UnitCube, S_MAX};
@@ -51,6 +54,17 @@ pub struct BakeConfig {
     /// Only cells within this many cells (Chebyshev distance) of an unoccupied cell are baked; deeper cells
     /// are inside the object, where every ray has terminated (0 = keep all).
     pub shell: usize,
+    /// The baked grid is rendered with the NeRF's training step divided by this (1 = the training step, which is
+    /// what grids baked before 14 Dec, eighth session, use). Default 2 (measured: the five YCB NeRFs' RGB error
+    /// along the viewing ray on the twin check, e.g. the mustard's held-out views −0.28 % → −0.20 % of the
+    /// distance; `results/basin_notes.md`, "Rendering the baked grid at half the training step").
+    #[serde(default = "legacy_step_divisor")]
+    pub step_divisor: u32,
+}
+
+/// Manifests written before [`BakeConfig::step_divisor`] baked at the training step.
+fn legacy_step_divisor() -> u32 {
+    1
 }
 
 impl Default for BakeConfig {
@@ -60,6 +74,7 @@ impl Default for BakeConfig {
             dilate: 0,
             alpha_threshold: 1e-3,
             shell: 2,
+            step_divisor: 2,
         }
     }
 }
@@ -131,7 +146,9 @@ impl BakedGrid {
             }
         }
         let fine = (b * res) as f32;
-        let step = model.march.step;
+        let mut march = model.march;
+        march.step /= cfg.step_divisor.max(1) as f32;
+        let step = march.step;
         let bricks: Vec<Option<Vec<[u8; 4]>>> = (0..candidates.len())
             .into_par_iter()
             .map_init(
@@ -163,7 +180,7 @@ impl BakedGrid {
             cube: model.cube,
             res,
             brick: b,
-            march: model.march,
+            march,
             index: vec![-1; candidates.len()],
             vertices: Vec::new(),
             accel: Accel::default(),
@@ -300,6 +317,14 @@ impl Radiance for BakedGrid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn configs_written_before_the_step_divisor_read_as_the_training_step() {
+        let old = r#"{"brick": 8, "dilate": 0, "alpha_threshold": 0.001, "shell": 2}"#;
+        let c: BakeConfig = serde_json::from_str(old).unwrap();
+        assert_eq!(c.step_divisor, 1);
+        assert_eq!(BakeConfig::default().step_divisor, 2);
+    }
 
     #[test]
     fn skip_radii_are_chebyshev_distances() {

@@ -511,10 +511,12 @@ mod tests {
                 ..BakeConfig::default()
             },
         );
+        assert_eq!(baked.march.step, model.march.step / 2.0, "the default bake marches at half the step");
         let mut agree = 0.0;
         for v in &test_views {
             let crop = v.mask_rect(4).unwrap();
-            let a = render(&model, &v.k, &v.t_cam_obj, crop, &model.march);
+            // the hash grid marched with the baked grid's step: what the bake itself loses
+            let a = render(&model, &v.k, &v.t_cam_obj, crop, &baked.march);
             let b = baked.render(&v.k, &v.t_cam_obj, crop);
             agree += metrics::psnr(&b.rgb, &a.rgb) / test_views.len() as f64;
         }
