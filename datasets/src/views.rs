@@ -125,7 +125,9 @@ impl ViewSet {
             }
         }
         let [lo, hi] = meta.aabb_obj;
-        if (0..3).any(|d| !(lo[d] < hi[d]) || !lo[d].is_finite() || !hi[d].is_finite()) {
+        if (0..3).any(|d| {
+            lo[d].partial_cmp(&hi[d]) != Some(std::cmp::Ordering::Less) || !lo[d].is_finite() || !hi[d].is_finite()
+        }) {
             return Err(bad("aabb_obj".into(), format!("not a box: {:?}", meta.aabb_obj)));
         }
         if meta.frames.is_empty() {

@@ -86,8 +86,11 @@ pub const GT_COLOR: [u8; 3] = [40, 230, 40];
 /// Colour of the estimated contour (magenta).
 pub const EST_COLOR: [u8; 3] = [255, 40, 220];
 
+/// One model to outline: its vertices (object frame), triangles, pose (object → camera) and contour colour.
+pub type OverlayItem<'a> = (&'a [Point3<f32>], &'a [[u32; 3]], Pose, [u8; 3]);
+
 /// The frame with each (mesh, pose, colour) silhouette contour drawn on it, 2 px wide.
-pub fn overlay(frame: &RgbImage, k: &Intrinsics, items: &[(&[Point3<f32>], &[[u32; 3]], Pose, [u8; 3])]) -> RgbImage {
+pub fn overlay(frame: &RgbImage, k: &Intrinsics, items: &[OverlayItem<'_>]) -> RgbImage {
     let mut img = frame.clone();
     for (pos, tris, pose, color) in items {
         let m = silhouette(pos, tris, pose, k);

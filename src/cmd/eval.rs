@@ -211,12 +211,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let frames = frames
                 .clone()
                 .context("the pixtrack method needs models/model_frames.json in the YCB root")?;
-            let mut method_cfg = harness::pixtrack::PixTrackConfig::default();
-            method_cfg.template = match args.template {
-                TemplateArg::Nerf => harness::pixtrack::Template::Nerf,
-                TemplateArg::Mesh => harness::pixtrack::Template::Mesh,
+            let mut method_cfg = harness::pixtrack::PixTrackConfig {
+                template: match args.template {
+                    TemplateArg::Nerf => harness::pixtrack::Template::Nerf,
+                    TemplateArg::Mesh => harness::pixtrack::Template::Mesh,
+                },
+                assets: args.assets.clone(),
+                ..Default::default()
             };
-            method_cfg.assets = args.assets.clone();
             if let Some(s) = &args.strides {
                 method_cfg.set_strides(super::tuning::parse_strides(s)?);
             }

@@ -466,8 +466,10 @@ fn ablation_raw_rgb_features_under_illumination_change() {
 fn single_pass_precision_vs_reference_offset() {
     let s = setup(None);
     let ext = GradientExtractor::default();
-    let mut cfg = AlignConfig::default();
-    cfg.passes = 1;
+    let cfg = AlignConfig {
+        passes: 1,
+        ..AlignConfig::default()
+    };
     let cache = super::CacheConfig::default();
     let mut at_default = (0.0, 0.0);
     let mut at_depth_default = 0.0;

@@ -191,8 +191,8 @@ mod tests {
         let mut out = [0.0; 3];
         for (x, y) in [(0, 0), (6, 4), (3, 2), (6, 0), (0, 4)] {
             assert!(m.sample(x as f64, y as f64, &mut out));
-            for ch in 0..3 {
-                assert_eq!(out[ch], m.pixel(x, y)[ch] as f64);
+            for (o, p) in out.iter().zip(m.pixel(x, y)) {
+                assert_eq!(*o, *p as f64);
             }
         }
     }

@@ -511,7 +511,11 @@ mod tests {
                 ..BakeConfig::default()
             },
         );
-        assert_eq!(baked.march.step, model.march.step / 2.0, "the default bake marches at half the step");
+        assert_eq!(
+            baked.march.step,
+            model.march.step / 2.0,
+            "the default bake marches at half the step"
+        );
         let mut agree = 0.0;
         for v in &test_views {
             let crop = v.mask_rect(4).unwrap();
