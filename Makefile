@@ -287,4 +287,18 @@ basin-variants: build-release setup-venv ## the twin check again on the same fra
 	$(PIXTRACK) basin --ycb-root $(YCB_ROOT) --trials 0 --twin $(TWIN_OUT) --twin-frames $(BASIN_TWIN_FRAMES) \
 	  --twin-variants ambient=$(BASIN_VARIANTS)/ambient,ambient_clean=$(BASIN_VARIANTS)/ambient_clean \
 	  --out results/basin_variants.md --trials-csv $(RUNS)/basin_variants/trials.csv
+
+.PHONY: basin-sensor
+basin-sensor: build-release setup-venv ## the twin check again with the twins' depth noise taken apart: no incidence term, then no noise at all (dropouts kept) -> results/basin_sensor.md
+	@[ -n "$(YCB_ROOT)" ] || { echo "basin-sensor: no YCB data (set YCB_ROOT)"; exit 1; }
+	@for v in $(BASIN_TWIN_VIDEOS); do \
+	  $(PY) -m render_scripts.twin --video $$v --frames $(BASIN_TWIN_FRAMES) --out $(TWIN_OUT) $(RS_ROOT_ARG) --quiet && \
+	  $(PY) -m render_scripts.twin --video $$v --frames $(BASIN_TWIN_FRAMES) --out $(BASIN_VARIANTS)/noangle \
+	    --sensor '{"sigma_angle_m": 0}' $(RS_ROOT_ARG) --quiet && \
+	  $(PY) -m render_scripts.twin --video $$v --frames $(BASIN_TWIN_FRAMES) --out $(BASIN_VARIANTS)/nonoise_drops \
+	    --sensor '{"sigma0_m": 0, "sigma_quad_m": 0, "sigma_angle_m": 0}' $(RS_ROOT_ARG) --quiet || exit 1; \
+	done
+	$(PIXTRACK) basin --ycb-root $(YCB_ROOT) --trials 0 --twin $(TWIN_OUT) --twin-frames $(BASIN_TWIN_FRAMES) \
+	  --twin-variants noangle=$(BASIN_VARIANTS)/noangle,nonoise_drops=$(BASIN_VARIANTS)/nonoise_drops \
+	  --out results/basin_sensor.md --trials-csv $(RUNS)/basin_sensor/trials.csv
 # --- end basin targets ---

@@ -53,6 +53,33 @@ class SensorModel:
     def as_dict(self) -> dict:
         return asdict(self)
 
+    @classmethod
+    def with_overrides(cls, text: str | None) -> "SensorModel":
+        """The default model with the fields of the JSON object ``text`` replaced (``None``/empty: defaults).
+
+        Raises ``ValueError`` naming the offending field for unknown fields or non-numeric values.
+        """
+        import json
+        if not text:
+            return cls()
+        try:
+            over = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise ValueError(f"--sensor: not JSON ({e})") from None
+        if not isinstance(over, dict):
+            raise ValueError("--sensor: expected a JSON object of SensorModel fields")
+        base = cls()
+        known = base.as_dict()
+        for key, value in over.items():
+            if key not in known:
+                raise ValueError(f"--sensor: unknown field {key!r} (fields: {', '.join(known)})")
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"--sensor: field {key!r} must be a number, got {value!r}")
+            if isinstance(known[key], int) and not float(value).is_integer():
+                raise ValueError(f"--sensor: field {key!r} must be an integer, got {value!r}")
+            setattr(base, key, type(known[key])(value))
+        return base
+
 
 _RAYS: dict = {}
 

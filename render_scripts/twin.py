@@ -108,6 +108,10 @@ def parse_args(argv=None):
                         "ambient: texture colour only, no shading (a diagnostic: it separates what shading "
                         "costs the tracker; the rest of the scene is the same)")
     p.add_argument("--no-noise", action="store_true", help="write perfect colour and depth")
+    p.add_argument("--sensor", metavar="JSON",
+                   help="overrides of the sensor model as a JSON object of render_scripts.sensor.SensorModel "
+                        "fields, e.g. '{\"sigma_angle_m\": 0}' (no incidence term) or '{\"sigma0_m\": 0, "
+                        "\"sigma_quad_m\": 0, \"sigma_angle_m\": 0}' (dropouts only); recorded in twin_config")
     p.add_argument("--clean-depth", action="store_true",
                    help="also write the noise-free depth to clean_depth/<video>/NNNNNN-depth.png")
     p.add_argument("--ycb-root", help="YCB data root (default $YCB_ROOT, else ../shared/ycb)")
@@ -420,7 +424,7 @@ def render_video(args) -> int:
         raise ValueError(f"--ref-frame {args.ref_frame} outside 1..{n_frames}")
     if args.renderer == "mitsuba" and args.motion_blur > 1:
         raise ValueError("--motion-blur is only implemented for --renderer pyrender")
-    model = sensor.SensorModel()
+    model = sensor.SensorModel.with_overrides(args.sensor)
     if not todo and (out / "twin_config" / f"{args.video}.json").is_file():
         write_static(out, root, args.video, objects, frames, None)  # nothing to render: no scene needed
         return 0

@@ -81,3 +81,24 @@ def test_projector_shadow_band_left_of_occluders():
     right_side = (noisy[:, 140:144] == 0).mean()   # right of the bar: no shadow
     assert left_band > 0.4 and right_side == 0.0
     assert (noisy[:, 100:140] > 0).all()           # the occluder itself keeps its depth
+
+
+def test_overrides_from_json_replace_fields_and_name_bad_ones():
+    import pytest
+    m = sensor.SensorModel.with_overrides('{"sigma_angle_m": 0, "noise_block": 1}')
+    assert m.sigma_angle_m == 0.0 and isinstance(m.sigma_angle_m, float)
+    assert m.noise_block == 1 and isinstance(m.noise_block, int)
+    assert m.sigma0_m == sensor.SensorModel().sigma0_m
+    assert sensor.SensorModel.with_overrides(None) == sensor.SensorModel()
+    for text, field in [('{"sigma_angle": 0}', "sigma_angle"), ('{"sigma0_m": "x"}', "sigma0_m"),
+                        ('{"noise_block": 1.5}', "noise_block"), ("[1]", "JSON object"), ("{", "not JSON")]:
+        with pytest.raises(ValueError, match=field):
+            sensor.SensorModel.with_overrides(text)
+    # without the incidence term, a grazing surface is as noisy as a frontal one at the same depth
+    d = plane(1.0)
+    grazing = np.full(d.shape, np.deg2rad(75.0), np.float32)
+    normals = np.stack([np.sin(grazing), np.zeros_like(grazing), -np.cos(grazing)], -1)
+    flat = sensor.SensorModel.with_overrides('{"sigma_angle_m": 0, "random_drop": 0}')
+    a = sensor.noisy_depth(d, K, np.random.default_rng(3), flat, normals)
+    b = sensor.noisy_depth(d, K, np.random.default_rng(3), sensor.SensorModel(random_drop=0.0), normals)
+    assert np.std(a[a > 0] - 1.0) < 0.6 * np.std(b[b > 0] - 1.0)

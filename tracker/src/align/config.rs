@@ -77,6 +77,61 @@ pub struct DepthConfig {
     /// 43 %; the 600-frame twin tracks in RGB-D lower the jitter of all five objects by 6–39 % and the cracker's
     /// relocalisations 2 → 0; on noise-free twin depth the two give the same results.
     pub gradient: DepthGradient,
+    /// Per-point weights of the depth residual from the sensor's axial noise ([`AxialNoise`]): a point whose
+    /// surface the camera sees at incidence θ (reference render's normal against the viewing ray, at the reference
+    /// pose) weighs `(σ(z, 0)/σ(z, θ))²`, so grazing surfaces, whose structured-light depth is several times
+    /// noisier, count less, and a frontal one as before. `None` (default): every depth residual weighs the same.
+    /// Measured (15 Dec, ninth session; `results/basin_notes.md`, "What the RGB-D twin misses are made of"): twin
+    /// RGB-D check 66 / 100 / 25 / 43 / 60 → 59 / 100 / 26 / 48 / 61 % (cracker / sugar / mustard / bleach /
+    /// drill); real 0050/000629 at 2 cm / 5° 100 % either way, median ADD cracker 2.1 → 1.5 mm; 600-frame RGB-D
+    /// tracks: jitter −7 to +19 %. Mixed, so a switch: `{"depth": {"axial_noise": {}}}`.
+    pub axial_noise: Option<AxialNoise>,
+}
+
+/// Axial depth noise of a structured-light (Kinect-v1 / Xtion class) sensor, metres, after Nguyen, Izadi & Lovell,
+/// "Modeling Kinect Sensor Noise for Improved 3D Reconstruction and Tracking" (3DIMPVT 2012):
+/// `σ(z, θ) = base + quadratic (z − z0)² + angular / √z · θ² / (π/2 − θ)²`. The defaults are the paper's fit
+/// (also the twins' sensor model, `render_scripts/sensor.py`, so on the twins this weighting knows the true noise;
+/// the real frames are the independent test). Only the ratio `σ(z, 0)/σ(z, θ)` is used ([`DepthConfig::sigma`]
+/// stays the unit of the residual).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AxialNoise {
+    /// Constant part, metres.
+    pub base: f64,
+    /// Coefficient of `(z − z0)²`, metres per square metre.
+    pub quadratic: f64,
+    /// Depth of the quadratic term's minimum, metres.
+    pub z0: f64,
+    /// Coefficient of the incidence term `θ²/(π/2 − θ)² / √z`, metres·√metre.
+    pub angular: f64,
+}
+
+impl Default for AxialNoise {
+    fn default() -> Self {
+        AxialNoise {
+            base: 0.0012,
+            quadratic: 0.0019,
+            z0: 0.4,
+            angular: 0.0001,
+        }
+    }
+}
+
+impl AxialNoise {
+    /// `σ(z, θ)`, metres, for depth `z` (metres, > 0) and incidence `theta` (radians, clamped to [0, 89°]).
+    pub fn sigma(&self, z: f64, theta: f64) -> f64 {
+        let z = z.max(1e-3);
+        let theta = theta.clamp(0.0, 89f64.to_radians());
+        let q = theta / (std::f64::consts::FRAC_PI_2 - theta);
+        self.base + self.quadratic * (z - self.z0).powi(2) + self.angular / z.sqrt() * q * q
+    }
+
+    /// The depth residual's weight `(σ(z, 0)/σ(z, θ))²` ∈ (0, 1] at incidence `theta`.
+    pub fn weight(&self, z: f64, theta: f64) -> f64 {
+        let r = self.sigma(z, 0.0) / self.sigma(z, theta);
+        r * r
+    }
 }
 
 impl DepthConfig {
@@ -110,6 +165,7 @@ impl Default for DepthConfig {
             depth_jacobian: true,
             max_discontinuity: 0.02,
             gradient: DepthGradient::Model,
+            axial_noise: None,
         }
     }
 }

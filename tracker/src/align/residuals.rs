@@ -11,7 +11,9 @@
 //!   `∇D_q` is the sensor map's bilinear gradient (`DepthGradient::Query`) or, with `DepthGradient::Model`, the
 //!   depth gradient of the point's tangent plane ([`model_depth_gradient`]; the sensor's where the point has no
 //!   normal): the residual is the same, only its linearisation is taken from the model, not from the noise.
-//!   Residual and Jacobian are scaled by the same `1/σ_d`. Cost `λ_d w_i ρ_{c_d}(r_d²)`. Pixels whose bilinear
+//!   Residual and Jacobian are scaled by the same `1/σ_d`. Cost `λ_d w_i a_i ρ_{c_d}(r_d²)`, `a_i` = 1, or with
+//!   `depth.axial_noise` the sensor-noise weight of the point's incidence at the reference pose
+//!   ([`axial_noise_weight`]). Pixels whose bilinear
 //!   support contains a 0 (no measurement) or spans a depth step over `max_discontinuity` are masked.
 //! - Gauss–Newton/IRLS: `H = Σ w ρ'(s) JᵀJ`, `g = Σ w ρ'(s) Jᵀr`; cost, `H` and `g` are divided by the number `N` of
 //!   participating points (constant per level), so tolerances do not depend on the point count.
@@ -27,7 +29,7 @@
 use geometry::Pose;
 use nalgebra::{Matrix2, Matrix2x6, Matrix6, Point3, RowVector6, Vector2, Vector6};
 
-use super::config::{AlignConfig, DepthGradient};
+use super::config::{AlignConfig, AxialNoise, DepthGradient};
 use super::query::QueryFrame;
 use super::reference::PreparedReference;
 use super::robust::{barron0, barron0_weight};
@@ -77,6 +79,24 @@ pub fn model_depth_gradient(
     let np = if np.abs() < floor { floor.copysign(np) } else { np };
     let z2 = p_cam.z * p_cam.z;
     Some([-z2 * n.x / (k.fx * np), -z2 * n.y / (k.fy * np)])
+}
+
+/// The depth weight [`AxialNoise::weight`] of point `i` at the *reference* pose (fixed while the level is optimised,
+/// so the cost stays one function of the pose): incidence from its reference normal and viewing ray. 1 for a
+/// point without a normal.
+pub fn axial_noise_weight(model: &AxialNoise, prep: &PreparedReference, i: usize) -> f64 {
+    let n_obj = &prep.normals_obj[i];
+    if n_obj.iter().any(|v| !v.is_finite()) {
+        return 1.0;
+    }
+    let p = prep.t_cam_obj * prep.points_obj[i];
+    let n = prep.t_cam_obj.rotation * nalgebra::Vector3::new(n_obj[0] as f64, n_obj[1] as f64, n_obj[2] as f64);
+    let (pn, nn) = (p.coords.norm(), n.norm());
+    if pn <= 0.0 || nn <= 0.0 {
+        return 1.0;
+    }
+    let cos = (n.dot(&p.coords) / (pn * nn)).abs().min(1.0);
+    model.weight(p.z, cos.acos())
 }
 
 /// The points taking part at `level`: positive weight, a reference feature there, and at least `margin` level
@@ -268,10 +288,11 @@ impl Ctx<'_> {
             };
             let (r, j) = (r * inv_sigma, j * inv_sigma);
             let s = r * r;
-            out.cost += w * dc.weight * barron0(s, dc.robust_scale);
+            let wd = w * dc.weight * dc.axial_noise.as_ref().map_or(1.0, |m| axial_noise_weight(m, prep, i));
+            out.cost += wd * barron0(s, dc.robust_scale);
             out.valid_depth += 1;
             if derivatives {
-                let rw = w * dc.weight * barron0_weight(s, dc.robust_scale);
+                let rw = wd * barron0_weight(s, dc.robust_scale);
                 out.h += j.transpose() * j * rw;
                 out.g += j.transpose() * r * rw;
             }
@@ -316,6 +337,47 @@ mod tests {
         assert_eq!(participating_capped(&prep, 0, &w, 3.0, 12.0), vec![2, 3]);
         assert_eq!(participating_capped(&prep, 1, &w, 3.0, 12.0), vec![2, 3]);
         assert_eq!(participating_capped(&prep, 0, &w, 3.0, f64::INFINITY), vec![3]);
+    }
+
+    #[test]
+    fn axial_noise_weight_follows_the_incidence_of_the_reference_normal() {
+        let m = AxialNoise::default();
+        // The model itself: σ(1 m, 0) = 1.2 + 1.9·0.6² mm; weight 1 head-on, falling with incidence, tiny near 89°.
+        assert!((m.sigma(1.0, 0.0) - (0.0012 + 0.0019 * 0.36)).abs() < 1e-12);
+        assert_eq!(m.weight(1.0, 0.0), 1.0);
+        let ws: Vec<f64> = [0.0f64, 30.0, 60.0, 75.0, 85.0]
+            .iter()
+            .map(|d| m.weight(1.0, d.to_radians()))
+            .collect();
+        assert!(ws.windows(2).all(|p| p[1] < p[0]), "{ws:?}");
+        assert!(ws[1] > 0.95 && ws[3] < 0.25 && ws[4] < 0.01, "{ws:?}");
+        // A point on the optical axis 1 m away: normal towards the camera → 1; tilted by 60° → the model's weight
+        // at 60°; unknown normal → 1.
+        let mut prep = prep_at_distances();
+        prep.points_obj = vec![Point3::new(0.0, 0.0, 1.0); 4];
+        let t = 60f64.to_radians();
+        prep.normals_obj = vec![
+            [0.0, 0.0, -1.0],
+            [t.sin() as f32, 0.0, -t.cos() as f32],
+            [f32::NAN; 3],
+            [0.0, -t.sin() as f32, t.cos() as f32],
+        ];
+        assert!((axial_noise_weight(&m, &prep, 0) - 1.0).abs() < 1e-9);
+        let want = m.weight(1.0, t);
+        assert!((axial_noise_weight(&m, &prep, 1) - want).abs() < 1e-6);
+        assert_eq!(axial_noise_weight(&m, &prep, 2), 1.0);
+        assert!(
+            (axial_noise_weight(&m, &prep, 3) - want).abs() < 1e-6,
+            "the normal's sign does not matter"
+        );
+        // The reference pose's rotation turns the normal: rotating the object by 60° about y brings normal 1
+        // head-on.
+        prep.t_cam_obj = Pose::from_parts(
+            nalgebra::Translation3::new(0.0, 0.0, 0.0),
+            nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::y_axis(), t),
+        );
+        prep.points_obj[1] = prep.t_cam_obj.inverse() * Point3::new(0.0, 0.0, 1.0);
+        assert!((axial_noise_weight(&m, &prep, 1) - 1.0).abs() < 1e-6);
     }
 
     /// A 300×240 camera with fx ≠ fy and an off-centre principal point, for the depth-map tests.
