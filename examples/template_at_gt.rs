@@ -146,6 +146,9 @@ fn views(a: &[String]) -> anyhow::Result<()> {
             let (_, points) = method.template(object, &cfg_of(tp))?;
             let tracker = harness::pixtrack::PixTrack::new(renderer, points, &cfg_of(t), mode);
             let (mut dr, mut dt, mut along) = (Vec::new(), Vec::new(), Vec::new());
+            // the error in the object frame (`T_gt⁻¹ · T_est`): a rigid offset of the template shows as a mean
+            // that is large against the spread
+            let (mut obj_w, mut obj_t) = (Vec::new(), Vec::new());
             for i in 0..n.min(set.len()) {
                 let img = set.load(i)?;
                 let gt = set.pose(i);
@@ -171,7 +174,21 @@ fn views(a: &[String]) -> anyhow::Result<()> {
                 // signed error along the GT's viewing ray, relative to the distance (+ = too far)
                 let g = gt.translation.vector;
                 along.push((r.pose.translation.vector - g).dot(&g) / g.norm_squared() * 100.0);
+                let e = gt.inverse() * r.pose;
+                obj_w.push(e.rotation.scaled_axis().map(f64::to_degrees));
+                obj_t.push(e.translation.vector * 1000.0);
             }
+            let mean_sd = |v: &[nalgebra::Vector3<f64>]| {
+                let m = v.iter().sum::<nalgebra::Vector3<f64>>() / v.len().max(1) as f64;
+                let sd = (v
+                    .iter()
+                    .map(|x| (x - m).component_mul(&(x - m)))
+                    .sum::<nalgebra::Vector3<f64>>()
+                    / v.len().max(1) as f64)
+                    .map(f64::sqrt);
+                (m, sd)
+            };
+            let ((wm, ws), (tm, ts)) = (mean_sd(&obj_w), mean_sd(&obj_t));
             dr.sort_by(|a, b| a.total_cmp(b));
             dt.sort_by(|a, b| a.total_cmp(b));
             along.sort_by(|a, b| a.total_cmp(b));
@@ -183,6 +200,10 @@ fn views(a: &[String]) -> anyhow::Result<()> {
                 dt[dt.len() / 2],
                 dt[dt.len() - 1],
                 along[along.len() / 2]
+            );
+            println!(
+                "    object-frame error, mean ± sd per axis: rotation ({:+.3} ± {:.3}, {:+.3} ± {:.3}, {:+.3} ± {:.3})°, translation ({:+.2} ± {:.2}, {:+.2} ± {:.2}, {:+.2} ± {:.2}) mm",
+                wm.x, ws.x, wm.y, ws.y, wm.z, ws.z, tm.x, ts.x, tm.y, ts.y, tm.z, ts.z
             );
         }
     }
