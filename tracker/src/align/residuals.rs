@@ -222,6 +222,10 @@ impl Ctx<'_> {
         let depth = query.depth.as_ref().filter(|_| dc.active());
         let (mut val, mut du, mut dv) = (vec![0.0; c], vec![0.0; c], vec![0.0; c]);
         let mut out = Normal::zero();
+        // H's upper triangle (row-major, 21 entries) and g, summed here and written into `out` at the end: the
+        // per-point updates then cost about a third of full 6×6 products.
+        let mut hu = [0.0f64; 21];
+        let mut gv = [0.0f64; 6];
         let feature_penalty = barron0(4.0, cf);
         let jump = dc.max_discontinuity / dc.sigma;
         let depth_penalty = dc.weight * barron0(jump * jump, dc.robust_scale);
@@ -249,9 +253,7 @@ impl Ctx<'_> {
                 out.valid_features += 1;
                 if derivatives {
                     let rw = w * barron0_weight(s, cf);
-                    let jt: Matrix2x6<f64> = jpx;
-                    out.h += jt.transpose() * gram * jt * rw;
-                    out.g += jt.transpose() * b * rw;
+                    add_feature_point(&mut hu, &mut gv, &jpx, &(gram * rw), &(b * rw));
                 }
             } else {
                 out.cost += w * feature_penalty;
@@ -293,11 +295,58 @@ impl Ctx<'_> {
             out.valid_depth += 1;
             if derivatives {
                 let rw = wd * barron0_weight(s, dc.robust_scale);
-                out.h += j.transpose() * j * rw;
-                out.g += j.transpose() * r * rw;
+                add_depth_point(&mut hu, &mut gv, &j, rw, r);
+            }
+        }
+        if derivatives {
+            let mut k = 0;
+            for a in 0..6 {
+                for b in a..6 {
+                    out.h[(a, b)] = hu[k];
+                    out.h[(b, a)] = hu[k];
+                    k += 1;
+                }
+                out.g[a] = gv[a];
             }
         }
         out
+    }
+}
+
+/// Adds one feature point's `Jᵀ G J` (upper triangle, `J` the 2×6 pixel Jacobian, `G` its weighted 2×2 Gram
+/// matrix of feature gradients) and `Jᵀ b` to `hu`, `gv`.
+#[inline]
+fn add_feature_point(hu: &mut [f64; 21], gv: &mut [f64; 6], j: &Matrix2x6<f64>, g: &Matrix2<f64>, b: &Vector2<f64>) {
+    let (g00, g01, g11) = (g[(0, 0)], 0.5 * (g[(0, 1)] + g[(1, 0)]), g[(1, 1)]);
+    let mut m0 = [0.0; 6];
+    let mut m1 = [0.0; 6];
+    for k in 0..6 {
+        let (a, c) = (j[(0, k)], j[(1, k)]);
+        m0[k] = g00 * a + g01 * c;
+        m1[k] = g01 * a + g11 * c;
+        gv[k] += a * b.x + c * b.y;
+    }
+    let mut i = 0;
+    for k in 0..6 {
+        let (a, c) = (j[(0, k)], j[(1, k)]);
+        for l in k..6 {
+            hu[i] += a * m0[l] + c * m1[l];
+            i += 1;
+        }
+    }
+}
+
+/// Adds one depth residual's `rw·jᵀj` (upper triangle) and `rw·jᵀr` to `hu`, `gv`.
+#[inline]
+fn add_depth_point(hu: &mut [f64; 21], gv: &mut [f64; 6], j: &RowVector6<f64>, rw: f64, r: f64) {
+    let mut i = 0;
+    for k in 0..6 {
+        let jk = rw * j[k];
+        gv[k] += jk * r;
+        for l in k..6 {
+            hu[i] += jk * j[l];
+            i += 1;
+        }
     }
 }
 
