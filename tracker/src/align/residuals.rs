@@ -306,8 +306,8 @@ impl Ctx<'_> {
                     out.h[(b, a)] = hu[k];
                     k += 1;
                 }
-                out.g[a] = gv[a];
             }
+            out.g = Vector6::from(gv);
         }
         out
     }
