@@ -1,0 +1,146 @@
+"""What sensor depth alone can say about an object's rotation: the noise floor of a twin frame.
+
+For one object in one twin frame rendered with ``--clean-depth``, the sensor noise is ``n = D_twin − D_clean`` at
+the object's interior pixels (label, 3 px eroded, no depth step or crease). The depth residual of the tracker, linearised at
+the ground truth with the exact surface (clean depth and its gradient) and a fixed pixel association, is
+``r = n + J ξ`` with ``J = ∇D·∂π/∂ξ − ∂z/∂ξ`` (left perturbation, ξ = (t, ω), camera frame), so the least-squares
+rotation that the depth of this frame pulls toward is ``−(JᵀJ)⁻¹Jᵀn`` (rotation only: translation held at the
+GT). It reports that rotation in camera axes and about the viewing ray, the same for ``--draws`` fresh draws of
+``sensor.noisy_depth`` on the clean depth (normals estimated from it) as an rms per axis, and what independent
+per-pixel noise of the same spread would give. Used in ``results/basin_notes.md`` ("What the RGB-D twin misses are
+made of"): the rotation about the viewing ray is the one depth barely constrains.
+
+    python -m render_scripts.depth_floor --twin work/twin_clean --video 0050 --frame 300 \\
+        --object 003_cracker_box [--draws 12]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import sensor
+
+
+def read_png(path: Path) -> np.ndarray:
+    from PIL import Image
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such file")
+    return np.asarray(Image.open(path))
+
+
+def interior_mask(label: np.ndarray, cls: int, clean: np.ndarray, erode: int = 3,
+                  max_kink_m: float = 3e-4) -> np.ndarray:
+    """Pixels of class ``cls`` at least ``erode`` px inside its label, with depth, off depth steps (gradient
+    < 1 cm/px) and off creases (second difference < ``max_kink_m`` along both axes: at a box edge the central
+    difference mixes two faces and its gradient belongs to neither)."""
+    from scipy import ndimage
+    gy, gx = np.gradient(clean)
+    m = (label == cls) & (clean > 0)
+    if erode > 0:
+        m &= ndimage.binary_erosion(label == cls, iterations=erode)
+    kx = np.zeros_like(clean)
+    ky = np.zeros_like(clean)
+    kx[:, 1:-1] = np.abs(clean[:, 2:] - 2 * clean[:, 1:-1] + clean[:, :-2])
+    ky[1:-1, :] = np.abs(clean[2:, :] - 2 * clean[1:-1, :] + clean[:-2, :])
+    m &= (kx < max_kink_m) & (ky < max_kink_m)
+    return m & (np.abs(gx) < 0.01) & (np.abs(gy) < 0.01)
+
+
+def rotation_jacobian(clean: np.ndarray, K: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> tuple:
+    """Rows ``∂r/∂ω`` (N×3) of the linearised depth residual at pixels (ys, xs), and their 3-D points (N×3)."""
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    gy, gx = np.gradient(clean)
+    z = clean[ys, xs]
+    X, Y = (xs - cx) / fx * z, (ys - cy) / fy * z
+    n = len(z)
+    zeros = np.zeros(n)
+    dudp = np.stack([fx / z, zeros, -fx * X / z ** 2], 1)
+    dvdp = np.stack([zeros, fy / z, -fy * Y / z ** 2], 1)
+    g = gx[ys, xs][:, None] * dudp + gy[ys, xs][:, None] * dvdp - np.stack([zeros, zeros, np.ones(n)], 1)
+    P = np.stack([X, Y, z], 1)
+    # ∂p/∂ω = −[p]×, so g·(−[p]× ω) = (p × g)·ω
+    return np.cross(P, g), P
+
+
+def rotation_pull(Jr: np.ndarray, noise: np.ndarray) -> np.ndarray:
+    """Least-squares rotation (radians, camera axes) that the depth noise alone pulls toward."""
+    return -np.linalg.solve(Jr.T @ Jr, Jr.T @ noise)
+
+
+def floor(clean: np.ndarray, noisy: np.ndarray, label: np.ndarray, cls: int, K: np.ndarray,
+          draws: int = 12, seed: int = 100) -> dict:
+    m = interior_mask(label, cls, clean) & (noisy > 0)
+    ys, xs = np.nonzero(m)
+    if len(ys) < 10:
+        raise ValueError(f"class {cls}: only {len(ys)} interior pixels with depth")
+    Jr, P = rotation_jacobian(clean, K, ys, xs)
+    ray = P.mean(0) / np.linalg.norm(P.mean(0))
+    noise = (noisy - clean)[ys, xs]
+    w = np.degrees(rotation_pull(Jr, noise))
+    out = {"pixels": int(len(ys)), "noise_std_mm": float(noise.std() * 1e3),
+           "frame_rotation_deg": w.tolist(), "frame_about_ray_deg": float(w @ ray)}
+    sig = noise.std()
+    cov = np.linalg.inv(Jr.T @ Jr) * sig ** 2
+    out["iid_std_deg"] = np.degrees(np.sqrt(np.diag(cov))).tolist()
+    out["iid_about_ray_deg"] = float(np.degrees(np.sqrt(ray @ cov @ ray)))
+    if draws > 0:
+        ws, about = [], []
+        m0 = interior_mask(label, cls, clean)
+        for k in range(draws):
+            d = sensor.noisy_depth(clean.astype(np.float32), K, np.random.default_rng(seed + k)).astype(float)
+            mk = m0 & (d > 0)
+            yk, xk = np.nonzero(mk)
+            Jk, Pk = rotation_jacobian(clean, K, yk, xk)
+            wk = np.degrees(rotation_pull(Jk, (d - clean)[yk, xk]))
+            ws.append(wk)
+            about.append(wk @ ray)
+        out["draws"] = draws
+        out["draws_rms_deg"] = np.sqrt((np.array(ws) ** 2).mean(0)).tolist()
+        out["draws_about_ray_rms_deg"] = float(np.sqrt(np.mean(np.square(about))))
+    return out
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    p.add_argument("--twin", required=True, help="twin root rendered with --clean-depth")
+    p.add_argument("--video", required=True)
+    p.add_argument("--frame", type=int, required=True)
+    p.add_argument("--object", required=True, help="object name, as in image_sets/classes.txt")
+    p.add_argument("--draws", type=int, default=12, help="fresh sensor-noise draws on the clean depth (0 = none)")
+    p.add_argument("--seed", type=int, default=100, help="seed of the first fresh draw")
+    return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    import scipy.io
+    a = parse_args(argv)
+    root = Path(a.twin)
+    stem = f"{a.frame:06d}"
+    try:
+        classes_path = root / "image_sets" / "classes.txt"
+        if not classes_path.is_file():
+            raise FileNotFoundError(f"{classes_path}: no such file")
+        classes = [c.strip() for c in classes_path.read_text().splitlines() if c.strip()]
+        if a.object not in classes:
+            raise ValueError(f"{classes_path}: no class {a.object!r}")
+        cls = classes.index(a.object) + 1
+        data = root / "data" / a.video
+        clean = read_png(root / "clean_depth" / a.video / f"{stem}-depth.png").astype(float) / 1e4
+        noisy = read_png(data / f"{stem}-depth.png").astype(float) / 1e4
+        label = read_png(data / f"{stem}-label.png")
+        K = scipy.io.loadmat(str(data / f"{stem}-meta.mat"))["intrinsic_matrix"]
+        out = floor(clean, noisy, label, cls, K, a.draws, a.seed)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"depth_floor: {e}", file=sys.stderr)
+        return 2
+    print(json.dumps(dict(video=a.video, frame=a.frame, object=a.object, **out), indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
