@@ -72,6 +72,10 @@ pub struct Trial {
     pub trans_mm: f64,
     /// Rotation error after refinement, degrees.
     pub rot_deg: f64,
+    /// Translation error along the viewing ray, mm (+ = too far; [`crate::metrics::ray_errors`]).
+    pub along_ray_mm: f64,
+    /// Rotation error about the viewing ray, degrees (signed).
+    pub rot_about_ray_deg: f64,
     /// LM iterations over all passes and levels.
     pub iterations: usize,
     /// Whether any level stopped on its iteration cap.
@@ -196,6 +200,8 @@ pub fn run_trials(
                     add_mm: add(&rep.pose, gt, points) * 1000.0,
                     trans_mm: translation_error_m(&rep.pose, gt) * 1000.0,
                     rot_deg: rotation_error_deg(&rep.pose, gt),
+                    along_ray_mm: crate::metrics::ray_errors(&rep.pose, gt).along_ray_mm,
+                    rot_about_ray_deg: crate::metrics::ray_errors(&rep.pose, gt).about_ray_deg,
                     iterations: rep.passes.iter().flat_map(|p| &p.levels).map(|l| l.iterations).sum(),
                     hit_cap: rep
                         .passes
@@ -211,6 +217,8 @@ pub fn run_trials(
                     add_mm: f64::NAN,
                     trans_mm: f64::NAN,
                     rot_deg: f64::NAN,
+                    along_ray_mm: f64::NAN,
+                    rot_about_ray_deg: f64::NAN,
                     iterations: 0,
                     hit_cap: false,
                     termination: format!("error: {e}"),
@@ -325,6 +333,8 @@ mod tests {
             add_mm,
             trans_mm,
             rot_deg,
+            along_ray_mm: 0.0,
+            rot_about_ray_deg: 0.0,
             iterations: 1,
             hit_cap: false,
             termination: "Step".into(),

@@ -92,15 +92,15 @@ pub fn real_table(cases: &[CaseResult], t: &Targets) -> String {
 /// The rendered-frame table.
 pub fn twin_table(cases: &[CaseResult], t: &Targets) -> String {
     let mut s = String::new();
-    s.push_str("| object | frame | mode | template | start | tolerance | within | median Δt (mm) | median Δr (°) | median ADD (mm) | trials |\n");
-    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| object | frame | mode | template | start | tolerance | within | median Δt (mm) | median Δr (°) | median along ray (mm) | median about ray (°) | median ADD (mm) | trials |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for c in cases {
         let (tt, tr) = if c.mode == "rgbd" { t.twin_rgbd } else { t.twin_rgb };
         let rate = c.within_rate(tt, tr);
         let mark = if rate >= t.twin_rate { "✓" } else { "✗" };
         let _ = writeln!(
             s,
-            "| {} | {}/{} | {} | {} | {} | {tt} mm / {tr}° | {} {mark} | {:.2} | {:.3} | {:.2} | {} |",
+            "| {} | {}/{} | {} | {} | {} | {tt} mm / {tr}° | {} {mark} | {:.2} | {:.3} | {:+.2} | {:+.3} | {:.2} | {} |",
             c.object,
             c.video,
             match c.frame {
@@ -113,6 +113,8 @@ pub fn twin_table(cases: &[CaseResult], t: &Targets) -> String {
             pct(rate),
             c.median_of(|x| x.trans_mm),
             c.median_of(|x| x.rot_deg),
+            c.median_of(|x| x.along_ray_mm),
+            c.median_of(|x| x.rot_about_ray_deg),
             c.median_add_mm(),
             c.trials.len(),
         );
@@ -184,13 +186,13 @@ pub fn write_trials_csv(path: &Path, cases: &[CaseResult]) -> Result<()> {
         std::fs::create_dir_all(d).map_err(|e| DatasetError::io(d, e))?;
     }
     let mut s = String::from(
-        "source,video,frame,object,mode,template,translation_m,rotation_deg,trial,init_add_mm,add_mm,trans_mm,rot_deg,iterations,hit_cap,termination,seconds\n",
+        "source,video,frame,object,mode,template,translation_m,rotation_deg,trial,init_add_mm,add_mm,trans_mm,rot_deg,iterations,hit_cap,termination,seconds,along_ray_mm,rot_about_ray_deg\n",
     );
     for c in cases {
         for t in &c.trials {
             let _ = writeln!(
                 s,
-                "{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.5},{},{},{},{:.4}",
+                "{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.5},{},{},{},{:.4},{:.4},{:.5}",
                 c.source,
                 c.video,
                 c.frame,
@@ -207,7 +209,9 @@ pub fn write_trials_csv(path: &Path, cases: &[CaseResult]) -> Result<()> {
                 t.iterations,
                 t.hit_cap,
                 t.termination.replace(',', ";"),
-                t.seconds
+                t.seconds,
+                t.along_ray_mm,
+                t.rot_about_ray_deg
             );
         }
     }
@@ -227,6 +231,8 @@ mod tests {
             add_mm,
             trans_mm: add_mm / 2.0,
             rot_deg: 0.01,
+            along_ray_mm: 0.0,
+            rot_about_ray_deg: 0.0,
             iterations: 3,
             hit_cap: false,
             termination: "Step".into(),

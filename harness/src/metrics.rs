@@ -75,6 +75,40 @@ pub fn translation_error_m(est: &Pose, gt: &Pose) -> f64 {
     (est.translation.vector - gt.translation.vector).norm()
 }
 
+/// A pose error split along and across the viewing ray of the ground truth (the camera-frame direction to the
+/// object's origin): RGB observes distance along the ray and rotation about it least well, depth the rotation about
+/// it (see `results/basin_notes.md`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct RayErrors {
+    /// Translation error along the ray, mm (+ = estimate too far).
+    pub along_ray_mm: f64,
+    /// Translation error across the ray, mm (norm).
+    pub across_ray_mm: f64,
+    /// Rotation error about the ray, degrees (signed, right-handed about the ray away from the camera): the
+    /// component of the camera-frame rotation vector of `R_est R_gtᵀ` along the ray.
+    pub about_ray_deg: f64,
+    /// Rotation error about axes across the ray, degrees (norm of the rest of that rotation vector).
+    pub across_ray_deg: f64,
+}
+
+/// [`RayErrors`] of `est` against `gt`. With the object at the camera centre (no ray) everything counts as across.
+pub fn ray_errors(est: &Pose, gt: &Pose) -> RayErrors {
+    let t = gt.translation.vector;
+    let ray = if t.norm() > 0.0 { t / t.norm() } else { Vector3::zeros() };
+    let dt = (est.translation.vector - t) * 1000.0;
+    let along = dt.dot(&ray);
+    let w = (est.rotation * gt.rotation.inverse())
+        .scaled_axis()
+        .map(f64::to_degrees);
+    let about = w.dot(&ray);
+    RayErrors {
+        along_ray_mm: along,
+        across_ray_mm: (dt - ray * along).norm(),
+        about_ray_deg: about,
+        across_ray_deg: (w - ray * about).norm(),
+    }
+}
+
 /// Fraction of `errors` strictly below `threshold` (same unit). Every entry counts in the denominator — a
 /// failed frame must be passed as `f64::INFINITY`, not dropped. 0 for an empty slice.
 pub fn fraction_below(errors: &[f64], threshold: f64) -> f64 {
@@ -172,6 +206,36 @@ mod tests {
 
     fn tr(x: f64, y: f64, z: f64) -> Pose {
         pose_from_rt(Matrix3::identity(), Vector3::new(x, y, z))
+    }
+
+    #[test]
+    fn ray_errors_split_a_known_error_along_and_across_the_viewing_ray() {
+        let gt = pose_from_rt(
+            *Rotation3::from_euler_angles(0.3, -0.2, 0.5).matrix(),
+            Vector3::new(0.1, -0.05, 0.8),
+        );
+        let ray = gt.translation.vector.normalize();
+        let perp = ray.cross(&Vector3::x()).normalize();
+        let rot = Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(ray), 0.3f64.to_radians())
+            * Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(perp), 0.1f64.to_radians());
+        let est = pose_from_rt(
+            *(rot * gt.rotation).matrix(),
+            gt.translation.vector + ray * 0.002 - perp * 0.001,
+        );
+        let e = ray_errors(&est, &gt);
+        assert!((e.along_ray_mm - 2.0).abs() < 1e-9, "{e:?}");
+        assert!((e.across_ray_mm - 1.0).abs() < 1e-9, "{e:?}");
+        // the two rotations compose to first order: about 0.3° about the ray, 0.1° across it
+        assert!((e.about_ray_deg - 0.3).abs() < 1e-3, "{e:?}");
+        assert!((e.across_ray_deg - 0.1).abs() < 1e-3, "{e:?}");
+        let e = ray_errors(&gt, &gt);
+        assert_eq!(
+            (e.along_ray_mm, e.across_ray_mm, e.about_ray_deg, e.across_ray_deg),
+            (0.0, 0.0, 0.0, 0.0)
+        );
+        // the sign: too far is +
+        let far = pose_from_rt(*gt.rotation.matrix(), gt.translation.vector * 1.01);
+        assert!(ray_errors(&far, &gt).along_ray_mm > 0.0);
     }
 
     #[test]

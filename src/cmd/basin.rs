@@ -288,7 +288,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "\n## Rendered frames (digital twins, `{}`, frames {})\n\nTarget (issue 5): from 1 cm / 3° starts, RGB \
              within 2 mm / 0.2° and RGB-D within 1 mm / 0.1° in ≥ 95 % of trials. `nerf` is the method; `mesh` \
              (the twins' own renderer's mesh) shows what the loop reaches without the NeRF asset's error. Δt, Δr: \
-             translation and rotation error after refinement. Each case has a row per frame and a row `all` pooling \
+             translation and rotation error after refinement; along ray / about ray: their signed parts along the \
+             GT's viewing ray (+ = too far) and about it (`harness::metrics::ray_errors`), the directions colour \
+             and depth observe least. Each case has a row per frame and a row `all` pooling \
              its frames' trials: the target is read from the `all` row (first table); the per-frame rows (second \
              table) show how much one frame decides.\n",
             args.twin.display(),

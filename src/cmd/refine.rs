@@ -174,6 +174,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "init_add_mm": add(&init), "final_add_mm": add(&report.pose),
         "final_rot_err_deg": harness::metrics::rotation_error_deg(&report.pose, &gt),
         "final_trans_err_mm": harness::metrics::translation_error_m(&report.pose, &gt) * 1000.0,
+        "final_ray_errors": harness::metrics::ray_errors(&report.pose, &gt),
         "report": report,
         "ray_profile": profile,
     });
