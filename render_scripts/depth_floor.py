@@ -4,8 +4,11 @@ For one object in one twin frame rendered with ``--clean-depth``, the sensor noi
 the object's interior pixels (label, 3 px eroded, no depth step or crease). The depth residual of the tracker, linearised at
 the ground truth with the exact surface (clean depth and its gradient) and a fixed pixel association, is
 ``r = n + J ξ`` with ``J = ∇D·∂π/∂ξ − ∂z/∂ξ`` (left perturbation, ξ = (t, ω), camera frame), so the least-squares
-rotation that the depth of this frame pulls toward is ``−(JᵀJ)⁻¹Jᵀn`` (rotation only: translation held at the
-GT). It reports that rotation in camera axes and about the viewing ray, the same for ``--draws`` fresh draws of
+rotation that the depth of this frame pulls toward is ``−(JᵀJ)⁻¹Jᵀn``. It reports it twice: rotation only
+(translation held at the GT: rotations about axes through the camera centre, of which only the one about the
+viewing ray also passes through the object), and with all six degrees of freedom free (``full_*``: the rotation
+error itself, about and across the viewing ray, and the translation that comes with it). It reports the rotation
+in camera axes and about the viewing ray, the same for ``--draws`` fresh draws of
 ``sensor.noisy_depth`` on the clean depth (normals estimated from it) as an rms per axis, and what independent
 per-pixel noise of the same spread would give. Used in ``results/basin_notes.md`` ("What the RGB-D twin misses are
 made of"): the rotation about the viewing ray is the one depth barely constrains.
@@ -52,6 +55,12 @@ def interior_mask(label: np.ndarray, cls: int, clean: np.ndarray, erode: int = 3
 
 def rotation_jacobian(clean: np.ndarray, K: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> tuple:
     """Rows ``∂r/∂ω`` (N×3) of the linearised depth residual at pixels (ys, xs), and their 3-D points (N×3)."""
+    J, P = pose_jacobian(clean, K, ys, xs)
+    return J[:, 3:], P
+
+
+def pose_jacobian(clean: np.ndarray, K: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> tuple:
+    """Rows ``∂r/∂ξ`` (N×6, ξ = (t, ω), left perturbation) of the linearised depth residual, and the 3-D points."""
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     gy, gx = np.gradient(clean)
     z = clean[ys, xs]
@@ -62,8 +71,8 @@ def rotation_jacobian(clean: np.ndarray, K: np.ndarray, ys: np.ndarray, xs: np.n
     dvdp = np.stack([zeros, fy / z, -fy * Y / z ** 2], 1)
     g = gx[ys, xs][:, None] * dudp + gy[ys, xs][:, None] * dvdp - np.stack([zeros, zeros, np.ones(n)], 1)
     P = np.stack([X, Y, z], 1)
-    # ∂p/∂ω = −[p]×, so g·(−[p]× ω) = (p × g)·ω
-    return np.cross(P, g), P
+    # ∂p/∂t = I; ∂p/∂ω = −[p]×, so g·(−[p]× ω) = (p × g)·ω
+    return np.concatenate([g, np.cross(P, g)], 1), P
 
 
 def rotation_pull(Jr: np.ndarray, noise: np.ndarray) -> np.ndarray:
@@ -87,20 +96,35 @@ def floor(clean: np.ndarray, noisy: np.ndarray, label: np.ndarray, cls: int, K: 
     cov = np.linalg.inv(Jr.T @ Jr) * sig ** 2
     out["iid_std_deg"] = np.degrees(np.sqrt(np.diag(cov))).tolist()
     out["iid_about_ray_deg"] = float(np.degrees(np.sqrt(ray @ cov @ ray)))
+    # all six degrees of freedom: the rotation part of ξ is the rotation error itself (R_est R_gtᵀ = exp(ω)),
+    # whatever the centre; the translation takes up the rest
+    J6, _ = pose_jacobian(clean, K, ys, xs)
+    xi = -np.linalg.solve(J6.T @ J6, J6.T @ noise)
+    w6 = np.degrees(xi[3:])
+    out["full_rotation_deg"] = w6.tolist()
+    out["full_about_ray_deg"] = float(w6 @ ray)
+    out["full_across_ray_deg"] = float(np.linalg.norm(w6 - (w6 @ ray) * ray))
+    out["full_translation_mm"] = (xi[:3] * 1e3).tolist()
     if draws > 0:
-        ws, about = [], []
+        ws, about, full_about, full_across = [], [], [], []
         m0 = interior_mask(label, cls, clean)
         for k in range(draws):
             d = sensor.noisy_depth(clean.astype(np.float32), K, np.random.default_rng(seed + k)).astype(float)
             mk = m0 & (d > 0)
             yk, xk = np.nonzero(mk)
-            Jk, Pk = rotation_jacobian(clean, K, yk, xk)
-            wk = np.degrees(rotation_pull(Jk, (d - clean)[yk, xk]))
+            Jk, _ = pose_jacobian(clean, K, yk, xk)
+            nk = (d - clean)[yk, xk]
+            wk = np.degrees(rotation_pull(Jk[:, 3:], nk))
             ws.append(wk)
             about.append(wk @ ray)
+            fk = np.degrees(-np.linalg.solve(Jk.T @ Jk, Jk.T @ nk)[3:])
+            full_about.append(fk @ ray)
+            full_across.append(np.linalg.norm(fk - (fk @ ray) * ray))
         out["draws"] = draws
         out["draws_rms_deg"] = np.sqrt((np.array(ws) ** 2).mean(0)).tolist()
         out["draws_about_ray_rms_deg"] = float(np.sqrt(np.mean(np.square(about))))
+        out["draws_full_about_ray_rms_deg"] = float(np.sqrt(np.mean(np.square(full_about))))
+        out["draws_full_across_ray_rms_deg"] = float(np.sqrt(np.mean(np.square(full_across))))
     return out
 
 
