@@ -41,6 +41,9 @@ def test_recovers_a_small_rotation_of_a_rigid_surface_and_zero_without_one():
     got = np.radians(out["frame_rotation_deg"])
     assert np.allclose(got, w0, rtol=0.03, atol=2e-6), (np.degrees(got), np.degrees(w0))
     assert out["pixels"] > 0.7 * clean.size
+    # with all six degrees of freedom free the same rotation comes out, and no translation
+    assert np.allclose(np.radians(out["full_rotation_deg"]), w0, rtol=0.05, atol=3e-6), out["full_rotation_deg"]
+    assert np.allclose(out["full_translation_mm"], 0.0, atol=0.02), out["full_translation_mm"]
     still = depth_floor.floor(clean, clean, label, 1, K, draws=0)
     assert np.allclose(still["frame_rotation_deg"], 0.0, atol=1e-9)
 
