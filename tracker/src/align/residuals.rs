@@ -389,6 +389,38 @@ mod tests {
     }
 
     #[test]
+    fn upper_triangle_sums_equal_the_full_products() {
+        let mut rng = Rng::new(17);
+        let (mut hu, mut gv) = ([0.0; 21], [0.0; 6]);
+        let (mut h, mut g) = (Matrix6::zeros(), Vector6::zeros());
+        for _ in 0..5 {
+            let j = Matrix2x6::from_fn(|_, _| rng.uniform(-2.0, 2.0));
+            let a = Vector2::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0));
+            let gram = a * a.transpose() + Matrix2::identity() * rng.uniform(0.0, 0.5);
+            let b = Vector2::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0));
+            add_feature_point(&mut hu, &mut gv, &j, &gram, &b);
+            h += j.transpose() * gram * j;
+            g += j.transpose() * b;
+            let jd = RowVector6::from_fn(|_, _| rng.uniform(-2.0, 2.0));
+            let (rw, r) = (rng.uniform(0.0, 1.0), rng.uniform(-1.0, 1.0));
+            add_depth_point(&mut hu, &mut gv, &jd, rw, r);
+            h += jd.transpose() * jd * rw;
+            g += jd.transpose() * r * rw;
+        }
+        let mut k = 0;
+        for a in 0..6 {
+            for b in a..6 {
+                assert!(
+                    (hu[k] - h[(a, b)]).abs() < 1e-12 * (1.0 + h[(a, b)].abs()),
+                    "H[{a}][{b}]"
+                );
+                k += 1;
+            }
+            assert!((gv[a] - g[a]).abs() < 1e-12 * (1.0 + g[a].abs()), "g[{a}]");
+        }
+    }
+
+    #[test]
     fn axial_noise_weight_follows_the_incidence_of_the_reference_normal() {
         let m = AxialNoise::default();
         // The model itself: σ(1 m, 0) = 1.2 + 1.9·0.6² mm; weight 1 head-on, falling with incidence, tiny near 89°.
