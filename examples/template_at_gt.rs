@@ -172,8 +172,8 @@ fn views(a: &[String]) -> anyhow::Result<()> {
                 dr.push(harness::metrics::rotation_error_deg(&r.pose, &gt));
                 dt.push(harness::metrics::translation_error_m(&r.pose, &gt) * 1000.0);
                 // signed error along the GT's viewing ray, relative to the distance (+ = too far)
-                let g = gt.translation.vector;
-                along.push((r.pose.translation.vector - g).dot(&g) / g.norm_squared() * 100.0);
+                let dist_mm = gt.translation.vector.norm() * 1000.0;
+                along.push(harness::metrics::ray_errors(&r.pose, &gt).along_ray_mm / dist_mm * 100.0);
                 let e = gt.inverse() * r.pose;
                 obj_w.push(e.rotation.scaled_axis().map(f64::to_degrees));
                 obj_t.push(e.translation.vector * 1000.0);

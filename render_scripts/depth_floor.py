@@ -53,12 +53,6 @@ def interior_mask(label: np.ndarray, cls: int, clean: np.ndarray, erode: int = 3
     return m & (np.abs(gx) < 0.01) & (np.abs(gy) < 0.01)
 
 
-def rotation_jacobian(clean: np.ndarray, K: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> tuple:
-    """Rows ``∂r/∂ω`` (N×3) of the linearised depth residual at pixels (ys, xs), and their 3-D points (N×3)."""
-    J, P = pose_jacobian(clean, K, ys, xs)
-    return J[:, 3:], P
-
-
 def pose_jacobian(clean: np.ndarray, K: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> tuple:
     """Rows ``∂r/∂ξ`` (N×6, ξ = (t, ω), left perturbation) of the linearised depth residual, and the 3-D points."""
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
@@ -75,21 +69,23 @@ def pose_jacobian(clean: np.ndarray, K: np.ndarray, ys: np.ndarray, xs: np.ndarr
     return np.concatenate([g, np.cross(P, g)], 1), P
 
 
-def rotation_pull(Jr: np.ndarray, noise: np.ndarray) -> np.ndarray:
-    """Least-squares rotation (radians, camera axes) that the depth noise alone pulls toward."""
-    return -np.linalg.solve(Jr.T @ Jr, Jr.T @ noise)
+def pull(J: np.ndarray, noise: np.ndarray) -> np.ndarray:
+    """Least-squares step ``−(JᵀJ)⁻¹Jᵀn`` that the depth noise alone pulls toward (the unknowns of ``J``'s columns:
+    ``J[:, 3:]`` for rotation only, radians, camera axes; all of ``J`` for ξ = (t, ω))."""
+    return -np.linalg.solve(J.T @ J, J.T @ noise)
 
 
 def floor(clean: np.ndarray, noisy: np.ndarray, label: np.ndarray, cls: int, K: np.ndarray,
           draws: int = 12, seed: int = 100) -> dict:
-    m = interior_mask(label, cls, clean) & (noisy > 0)
-    ys, xs = np.nonzero(m)
+    m0 = interior_mask(label, cls, clean)
+    ys, xs = np.nonzero(m0 & (noisy > 0))
     if len(ys) < 10:
         raise ValueError(f"class {cls}: only {len(ys)} interior pixels with depth")
-    Jr, P = rotation_jacobian(clean, K, ys, xs)
+    J6, P = pose_jacobian(clean, K, ys, xs)
+    Jr = J6[:, 3:]
     ray = P.mean(0) / np.linalg.norm(P.mean(0))
     noise = (noisy - clean)[ys, xs]
-    w = np.degrees(rotation_pull(Jr, noise))
+    w = np.degrees(pull(Jr, noise))
     out = {"pixels": int(len(ys)), "noise_std_mm": float(noise.std() * 1e3),
            "frame_rotation_deg": w.tolist(), "frame_about_ray_deg": float(w @ ray)}
     sig = noise.std()
@@ -98,8 +94,7 @@ def floor(clean: np.ndarray, noisy: np.ndarray, label: np.ndarray, cls: int, K: 
     out["iid_about_ray_deg"] = float(np.degrees(np.sqrt(ray @ cov @ ray)))
     # all six degrees of freedom: the rotation part of ξ is the rotation error itself (R_est R_gtᵀ = exp(ω)),
     # whatever the centre; the translation takes up the rest
-    J6, _ = pose_jacobian(clean, K, ys, xs)
-    xi = -np.linalg.solve(J6.T @ J6, J6.T @ noise)
+    xi = pull(J6, noise)
     w6 = np.degrees(xi[3:])
     out["full_rotation_deg"] = w6.tolist()
     out["full_about_ray_deg"] = float(w6 @ ray)
@@ -107,17 +102,16 @@ def floor(clean: np.ndarray, noisy: np.ndarray, label: np.ndarray, cls: int, K: 
     out["full_translation_mm"] = (xi[:3] * 1e3).tolist()
     if draws > 0:
         ws, about, full_about, full_across = [], [], [], []
-        m0 = interior_mask(label, cls, clean)
         for k in range(draws):
             d = sensor.noisy_depth(clean.astype(np.float32), K, np.random.default_rng(seed + k)).astype(float)
             mk = m0 & (d > 0)
             yk, xk = np.nonzero(mk)
             Jk, _ = pose_jacobian(clean, K, yk, xk)
             nk = (d - clean)[yk, xk]
-            wk = np.degrees(rotation_pull(Jk[:, 3:], nk))
+            wk = np.degrees(pull(Jk[:, 3:], nk))
             ws.append(wk)
             about.append(wk @ ray)
-            fk = np.degrees(-np.linalg.solve(Jk.T @ Jk, Jk.T @ nk)[3:])
+            fk = np.degrees(pull(Jk, nk)[3:])
             full_about.append(fk @ ray)
             full_across.append(np.linalg.norm(fk - (fk @ ray) * ray))
         out["draws"] = draws

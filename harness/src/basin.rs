@@ -194,23 +194,26 @@ pub fn run_trials(
             let seconds = t0.elapsed().as_secs_f64();
             let init_add_mm = add(&init, gt, points) * 1000.0;
             let trial = match out {
-                Ok(rep) => Trial {
-                    trial: k,
-                    init_add_mm,
-                    add_mm: add(&rep.pose, gt, points) * 1000.0,
-                    trans_mm: translation_error_m(&rep.pose, gt) * 1000.0,
-                    rot_deg: rotation_error_deg(&rep.pose, gt),
-                    along_ray_mm: crate::metrics::ray_errors(&rep.pose, gt).along_ray_mm,
-                    rot_about_ray_deg: crate::metrics::ray_errors(&rep.pose, gt).about_ray_deg,
-                    iterations: rep.passes.iter().flat_map(|p| &p.levels).map(|l| l.iterations).sum(),
-                    hit_cap: rep
-                        .passes
-                        .iter()
-                        .flat_map(|p| &p.levels)
-                        .any(|l| l.termination == Termination::MaxIterations),
-                    termination: format!("{:?}", rep.termination),
-                    seconds,
-                },
+                Ok(rep) => {
+                    let ray = crate::metrics::ray_errors(&rep.pose, gt);
+                    Trial {
+                        trial: k,
+                        init_add_mm,
+                        add_mm: add(&rep.pose, gt, points) * 1000.0,
+                        trans_mm: translation_error_m(&rep.pose, gt) * 1000.0,
+                        rot_deg: rotation_error_deg(&rep.pose, gt),
+                        along_ray_mm: ray.along_ray_mm,
+                        rot_about_ray_deg: ray.about_ray_deg,
+                        iterations: rep.passes.iter().flat_map(|p| &p.levels).map(|l| l.iterations).sum(),
+                        hit_cap: rep
+                            .passes
+                            .iter()
+                            .flat_map(|p| &p.levels)
+                            .any(|l| l.termination == Termination::MaxIterations),
+                        termination: format!("{:?}", rep.termination),
+                        seconds,
+                    }
+                }
                 Err(e) => Trial {
                     trial: k,
                     init_add_mm,
