@@ -3,10 +3,13 @@
 //! ## Contract
 //! Each step draws `rays_per_step` pixels uniformly from the views' mask boxes (grown by a margin), renders them
 //! as in [`super::render`] with a random jitter per ray, and minimises the mean over rays of
-//! `L = ⅓‖C − Ĉ‖² + λ_A (A − M)² + λ_Z [Ẑ > 0] (Z_u − Ẑ/side)²`,
+//! `L = ⅓‖C − Ĉ‖² + λ_A (A − M)² + λ_Z [Ẑ > 0] (Z_u − Ẑ/side)² + λ_S [Ẑ > 0] Σ_k w_k (z_k − Ẑ)²/side²`,
 //! `C, A` the rendered colour and opacity, `Z_u = Σ w_k z_k / side`, `Ĉ` the pixel colour in `[0,1]`, `M` the mask
 //! in `[0,1]`, `Ẑ` the true z-depth (metres).
-//! Backward through compositing, with `e_k = g_C·c_k + g_A + g_Z z_k/side`, `S = Σ_i w_i e_i`,
+//! The last term (line of sight) pulls each ray's weights onto the true surface. Without it the density ramps up
+//! over about a millimetre behind the surface, and the colour found there belongs to points farther out on a
+//! curved surface, so the render is a slightly shrunk picture of the object (`results/basin_notes.md`).
+//! Backward through compositing, with `e_k = g_C·c_k + g_A + g_Z z_k/side + g_S (z_k − Ẑ)²/side²`, `S = Σ_i w_i e_i`,
 //! `P_k = Σ_{i≤k} w_i e_i`: `∂L/∂c_k = w_k g_C`, `∂L/∂σ_k = δ (T_{k+1} e_k − (S − P_k))`, where
 //! `g_C = ∂L/∂C`, `g_A = ∂L/∂A`, `g_Z = ∂L/∂Z_u`. Samples after early termination get no gradient.
 //! Gradients are summed over fixed chunks of rays in chunk order (MLP) and over points in order per hash level,
@@ -58,6 +61,15 @@ pub struct TrainConfig {
     pub lambda_opacity: f32,
     /// Weight `λ_Z` of the depth loss (0 = off; used only when the views carry depth).
     pub lambda_depth: f32,
+    /// Weight `λ_S` of the line-of-sight loss `Σ_k w_k (z_k − Ẑ)²` (unit-cube units; 0 = off; only where the
+    /// views carry depth): concentrates each ray's weights at the true surface. Default 1000, chosen on the
+    /// held-out views (`results/nerf.md`); manifests written before it existed read as 0.
+    #[serde(default)]
+    pub lambda_sight: f32,
+    /// `λ_S` ramps up linearly from 0 over this many steps (its full weight from the first step empties the
+    /// field: at 100 and more the mustard's training collapsed to an empty cube).
+    #[serde(default)]
+    pub sight_warmup: usize,
     /// Cube padding around the object AABB, fraction of its largest extent per side.
     pub pad: f64,
     /// Rays sampled within the mask box grown by this many pixels.
@@ -86,6 +98,8 @@ impl Default for TrainConfig {
             occ_threshold: 0.01,
             lambda_opacity: 0.1,
             lambda_depth: 0.1,
+            lambda_sight: 1000.0,
+            sight_warmup: 1000,
             pad: 0.05,
             margin_px: 4,
             chunk_rays: 64,
@@ -242,9 +256,10 @@ pub fn train(
             })
             .collect();
         let scale = 1.0 / cfg.rays_per_step as f32;
+        let lambda_sight = cfg.lambda_sight * (step as f32 / cfg.sight_warmup.max(1) as f32).min(1.0);
         let outs: Vec<ChunkOut> = batch
             .par_chunks(cfg.chunk_rays)
-            .map(|rays| process_chunk(&model, views, &casters, rays, cfg, scale))
+            .map(|rays| process_chunk(&model, views, &casters, rays, cfg, scale, lambda_sight))
             .collect();
         let mut mlp_grad = vec![0.0f32; model.field.mlp.n_params()];
         let (mut loss, mut sse) = (0.0f64, 0.0f64);
@@ -315,6 +330,7 @@ fn process_chunk(
     rays: &[RaySample],
     cfg: &TrainConfig,
     scale: f32,
+    lambda_sight: f32,
 ) -> ChunkOut {
     let field = &model.field;
     let dim = field.enc.out_dim();
@@ -397,12 +413,22 @@ fn process_chunk(
             loss += cfg.lambda_depth * ez * ez;
             g_z = 2.0 * cfg.lambda_depth * ez * scale;
         }
+        // line of sight: Σ w_k (z_k − Ẑ)², linear in the weights with per-sample value (z_k − Ẑ)²
+        let (mut g_s, mut z_s) = (0.0f32, 0.0f32);
+        if let (Some(zg), true) = (z_gt, lambda_sight > 0.0) {
+            z_s = zg * inv_side;
+            let spread: f32 = samples.iter().map(|sm| sm.t * sm.alpha * (sm.z_u - z_s).powi(2)).sum();
+            loss += lambda_sight * spread;
+            g_s = lambda_sight * scale;
+        }
         out.loss += loss as f64;
         if samples.is_empty() {
             continue;
         }
         // Backward through compositing.
-        let e_of = |sm: &Sample| g_c[0] * sm.c[0] + g_c[1] * sm.c[1] + g_c[2] * sm.c[2] + g_a + g_z * sm.z_u;
+        let e_of = |sm: &Sample| {
+            g_c[0] * sm.c[0] + g_c[1] * sm.c[1] + g_c[2] * sm.c[2] + g_a + g_z * sm.z_u + g_s * (sm.z_u - z_s).powi(2)
+        };
         let s_tot: f32 = samples.iter().map(|sm| sm.t * sm.alpha * e_of(sm)).sum();
         let mut prefix = 0.0f32;
         let base = out.d_enc.len();
@@ -648,6 +674,60 @@ mod tests {
         let a = render(&asset.model, &v.k, &v.t_cam_obj, crop, &asset.model.march);
         let b = render(&back.model, &v.k, &v.t_cam_obj, crop, &back.model.march);
         assert!(a.rgb == b.rgb, "renders differ after the round trip");
+    }
+
+    /// The loss gradient w.r.t. the MLP parameters (the density and colour heads are in its last layer) against
+    /// central differences of the loss, over rays that hit the box: with the colour, opacity and depth terms,
+    /// and with the line-of-sight term dominating.
+    #[test]
+    fn loss_gradients_match_finite_differences_with_and_without_the_line_of_sight_term() {
+        let views = synthetic::views(4, 32, 0.35, 0.0);
+        let half = synthetic::HALF;
+        let cfg = TrainConfig {
+            steps: 60,
+            rays_per_step: 512,
+            chunk_rays: 64,
+            ..tiny_config()
+        };
+        let (model, _) = train(&views, half.map(|h| -h), half, &cfg, &mut |_| {}).unwrap();
+        let casters: Vec<RayCaster> = views
+            .iter()
+            .map(|v| RayCaster::new(&v.k, &v.t_cam_obj, &model.cube))
+            .collect();
+        // rays through the middle of view 0, where the box is
+        let rays: Vec<RaySample> = (0..48)
+            .map(|i| RaySample {
+                view: 0,
+                px: 10 + (i % 8) * 2,
+                py: 10 + (i / 8) * 2,
+                jitter: 0.1 + 0.8 * ((i * 7) % 11) as f32 / 11.0,
+            })
+            .collect();
+        let depth = views[0].depth.as_ref().unwrap();
+        assert!(
+            rays.iter().all(|r| depth[r.py as usize * 32 + r.px as usize] > 0.0),
+            "a test ray misses the box"
+        );
+        for lambda_sight in [0.0f32, 1000.0] {
+            let loss_at = |m: &NerfModel| process_chunk(m, &views, &casters, &rays, &cfg, 1.0, lambda_sight).loss;
+            let out = process_chunk(&model, &views, &casters, &rays, &cfg, 1.0, lambda_sight);
+            // the parameters with the largest gradients
+            let mut idx: Vec<usize> = (0..out.mlp_grad.len()).collect();
+            idx.sort_by(|a, b| out.mlp_grad[*b].abs().total_cmp(&out.mlp_grad[*a].abs()));
+            for &i in &idx[..6] {
+                let eps = 1e-3f32;
+                let mut plus = model.clone();
+                plus.field.mlp.params[i] += eps;
+                let mut minus = model.clone();
+                minus.field.mlp.params[i] -= eps;
+                let fd = (loss_at(&plus) - loss_at(&minus)) / (2.0 * eps as f64);
+                let an = out.mlp_grad[i] as f64;
+                assert!(
+                    (fd - an).abs() <= 2e-2 * an.abs().max(1e-3),
+                    "λ_S {lambda_sight}, parameter {i}: analytic {an:.6e}, central differences {fd:.6e}"
+                );
+            }
+        }
     }
 
     #[test]
