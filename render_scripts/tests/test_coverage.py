@@ -12,15 +12,7 @@ from render_scripts import cameras, coverage, ycb
 def pose_looking_from(direction, distance=0.8):
     """T_cam_obj of a camera at ``distance`` along ``direction`` (object frame) looking at the origin."""
     d = np.asarray(direction, float) / np.linalg.norm(direction)
-    up = np.array([0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    z = -d                                   # camera z axis points at the object
-    x = np.cross(z, up); x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    R_obj_cam = np.stack([x, y, z], axis=1)  # columns: camera axes in the object frame
-    T = np.eye(4)
-    T[:3, :3] = R_obj_cam.T
-    T[:3, 3] = -R_obj_cam.T @ (distance * d)
-    return T
+    return cameras.look_at_T_cam_obj(distance * d, np.zeros(3), [0.0, 0.0, 1.0])
 
 
 def test_angles_to_the_nearest_view():

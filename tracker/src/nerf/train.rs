@@ -66,8 +66,8 @@ pub struct TrainConfig {
     /// held-out views (`results/nerf.md`); manifests written before it existed read as 0.
     #[serde(default)]
     pub lambda_sight: f32,
-    /// `λ_S` ramps up linearly from 0 over this many steps (its full weight from the first step empties the
-    /// field: at 100 and more the mustard's training collapsed to an empty cube).
+    /// `λ_S` ramps up linearly from 0 over this many steps (its full weight from the first step wrecks the
+    /// field: unramped, the mustard's collapsed at λ_S = 100 and came out empty at 1000).
     #[serde(default)]
     pub sight_warmup: usize,
     /// Cube padding around the object AABB, fraction of its largest extent per side.
