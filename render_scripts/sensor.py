@@ -6,9 +6,9 @@ Depth (all seeded, applied to the exact z-depth in metres, 0 = no surface):
    Sensor Noise for Improved 3D Reconstruction and Tracking" (3DIMPVT 2012), eq. for the axial
    noise of a Kinect v1: ``sigma_z(z, theta) = 0.0012 + 0.0019 (z - 0.4)^2 + 0.0001 / sqrt(z) *
    theta^2 / (pi/2 - theta)^2`` [m], theta = angle between the surface normal and the camera ray
-   (the renderer's normals, or estimated from the depth map). It grows with z^2 (~1.9 mm at 1 m,
-   ~6.9 mm at 2 m). Noise is drawn per 2x2 block and bilinearly upsampled (structured-light depth is correlated over a few
-   pixels; ``noise_block``).
+   (the renderer's normals, or estimated from the depth map), times ``sigma_scale``. It grows with
+   z^2. Noise is drawn per ``noise_block`` x ``noise_block`` block and bilinearly upsampled
+   (structured-light depth is correlated over a few pixels).
 2. **Dropouts at depth edges**: pixels next to a jump of more than ``edge_jump_m`` (2 cm) in their
    3x3 neighbourhood are dropped with probability ``edge_drop_far`` (0.7) on the far side and
    ``edge_drop_near`` (0.15) on the near side (the projector/camera baseline leaves shadow bands
@@ -17,7 +17,17 @@ Depth (all seeded, applied to the exact z-depth in metres, 0 = no surface):
    probability 0.9 (the side and width seen on the real 0050/000629 depth); **grazing surfaces**
    (theta > ``grazing_deg`` = 78 deg) drop with probability 0.9; **random** dropouts 0.02 %;
    **range** outside [0.35, 4.0] m reads 0 (Xtion working range, with margin).
-3. **Quantisation** to 0.1 mm: the YCB-Video PNG stores ``round(z * 10000)`` (uint16).
+3. **Quantisation** to ``quant_m`` (1 mm): the real YCB-Video depth holds whole millimetres (every
+   value of 0050/000629 is a multiple of 10 in the PNG's ``round(z * 10000)`` encoding).
+
+**Calibrated on the real 0050/000629 depth** (``python -m render_scripts.noise_check``; 15 Dec): on the
+interiors of the four objects with depth there (0.79-0.94 m), the real depth minus the exact mesh depth at
+the GT pose, high-passed (Gaussian sigma 3 px) to drop the pose error, has a robust std of 0.60-1.02 mm
+and a lag-1 / lag-2 pixel autocorrelation of 0.68-0.90 / 0.31-0.65. Nguyen's model as published, per
+2x2 block, gave 1.39-1.86 mm (1.9-2.4x the real) and 0.67-0.69 / 0.11-0.14. ``sigma_scale = 0.5``
+with ``noise_block = 3`` gives 0.66-0.86 mm and 0.65-0.71 / 0.28-0.32. The real residual also holds
+the mesh's and the GT's own errors, so the real sensor is at most this noisy. (Before 15 Dec the
+twins used Nguyen's model unscaled, per 2x2 block, quantised to 0.1 mm.)
 
 The numbers of 2. are our choices, tuned by eye to look like YCB-Video frames, not measured.
 Colour: a per-frame gain U(0.97, 1.03) and additive Gaussian noise (sigma 2 levels of 255).
@@ -35,7 +45,8 @@ class SensorModel:
     sigma_quad_m: float = 0.0019
     sigma_z0_m: float = 0.4
     sigma_angle_m: float = 0.0001
-    noise_block: int = 2          # 1 = per-pixel noise, 2 = per 2x2 block, bilinear
+    sigma_scale: float = 0.5      # on Nguyen's sigma_z; 0.5 calibrated on the real 0050/000629 depth
+    noise_block: int = 3          # 1 = per-pixel noise, b = per bxb block, bilinear
     edge_jump_m: float = 0.02
     edge_drop_far: float = 0.7
     edge_drop_near: float = 0.15
@@ -47,6 +58,7 @@ class SensorModel:
     shadow_drop: float = 0.9
     z_min_m: float = 0.35
     z_max_m: float = 4.0
+    quant_m: float = 0.001        # real YCB-Video depth is whole millimetres
     color_sigma: float = 2.0
     color_gain: float = 0.03
 
@@ -151,9 +163,33 @@ def _shadow_band(d, valid, rng, model) -> np.ndarray:
     return band & (rng.random((h, w), dtype=np.float32) < model.shadow_drop)
 
 
+def correlated_noise(rng: np.random.Generator, h: int, w: int, block: int) -> np.ndarray:
+    """Unit-variance (on average over the image) Gaussian noise correlated over ``block`` px: one draw per block,
+    bilinearly upsampled (``block`` = 1: independent per pixel)."""
+    from scipy import ndimage
+    if block < 1:
+        raise ValueError(f"SensorModel.noise_block must be >= 1, got {block}")
+    coarse = rng.standard_normal((h // block + 1, w // block + 1), dtype=np.float32)
+    if block == 1:
+        return coarse[:h, :w]
+    n = ndimage.zoom(coarse, block, order=1, mode="nearest", grid_mode=True)[:h, :w]
+    # output pixel k of a block sits at fraction f_k = frac((k + 0.5) / b - 0.5) between two coarse samples, with
+    # per-axis variance (1 - f)^2 + f^2; the 2-D variance is the product, its mean over the block the square of
+    # the per-axis mean (b = 2: 0.625, as before)
+    f = np.mod((np.arange(block) + 0.5) / block - 0.5, 1.0)
+    return n / np.float32(np.mean((1 - f) ** 2 + f ** 2))
+
+
+def quantise(depth_m: np.ndarray, step_m: float) -> np.ndarray:
+    """Round to multiples of ``step_m`` (0 stays 0); float32 metres."""
+    if step_m <= 0:
+        raise ValueError(f"SensorModel.quant_m must be positive, got {step_m}")
+    return (np.round(depth_m.astype(np.float64) / step_m) * step_m).astype(np.float32)
+
+
 def noisy_depth(depth: np.ndarray, K: np.ndarray, rng: np.random.Generator,
                 model: SensorModel = SensorModel(), normals: np.ndarray | None = None) -> np.ndarray:
-    """Apply the depth model above; returns float32 metres, already quantised to 0.1 mm."""
+    """Apply the depth model above; returns float32 metres, quantised to ``model.quant_m``."""
     from scipy import ndimage
     d = depth.astype(np.float32)
     valid = d > 0
@@ -164,19 +200,10 @@ def noisy_depth(depth: np.ndarray, K: np.ndarray, rng: np.random.Generator,
     if normals is None:
         theta[edge] = 0.0  # normals from depth are meaningless across a jump; the edge rule applies
     dz = np.maximum(d, 1e-3)
-    sigma = (model.sigma0_m + model.sigma_quad_m * (dz - model.sigma_z0_m) ** 2
-             + model.sigma_angle_m / np.sqrt(dz) * theta ** 2 / (np.pi / 2 - theta) ** 2)
+    sigma = model.sigma_scale * (model.sigma0_m + model.sigma_quad_m * (dz - model.sigma_z0_m) ** 2
+                                 + model.sigma_angle_m / np.sqrt(dz) * theta ** 2 / (np.pi / 2 - theta) ** 2)
     h, w = d.shape
-    b = int(model.noise_block)
-    if b not in (1, 2):
-        raise ValueError(f"SensorModel.noise_block must be 1 or 2, got {b}")
-    coarse = rng.standard_normal((h // b + 1, w // b + 1), dtype=np.float32)
-    if b > 1:
-        n = ndimage.zoom(coarse, b, order=1, mode="nearest", grid_mode=True)[:h, :w]
-        # x2 linear interpolation at offsets 1/4, 3/4: per-axis variance 1/16 + 9/16 = 0.625, 2-D std 0.625
-        n /= np.float32(0.625)
-    else:
-        n = coarse[:h, :w]
+    n = correlated_noise(rng, h, w, int(model.noise_block))
     out = d + sigma.astype(np.float32) * n
     with np.errstate(invalid="ignore"):
         far_side = edge & (d > lo + 0.5 * (hi - lo))
@@ -188,7 +215,7 @@ def noisy_depth(depth: np.ndarray, K: np.ndarray, rng: np.random.Generator,
     drop |= r2 > 1.0 - model.random_drop
     drop |= (out < model.z_min_m) | (out > model.z_max_m)
     out = np.where(valid & ~drop, out, np.float32(0.0))
-    return (np.round(out * 10000.0) / 10000.0).astype(np.float32)
+    return quantise(out, model.quant_m)
 
 
 def noisy_color(rgb: np.ndarray, rng: np.random.Generator, model: SensorModel = SensorModel()) -> np.ndarray:

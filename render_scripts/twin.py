@@ -410,6 +410,28 @@ def write_static(out: Path, root: Path, video: str, objects: list[str], frames_d
         (out / "twin_config" / f"{video}.json").write_text(json.dumps(config, indent=1))
 
 
+def check_same_sensor(config_path: Path, model: "sensor.SensorModel", no_noise: bool) -> None:
+    """Refuse to add frames of another sensor model to a twin (or to skip its frames as done): raises ValueError
+    naming the file and the fields that differ. Twins from before 15 Dec lack the newer fields (and ``no_noise``;
+    then only the sensor model is compared, for a noisy request)."""
+    if not config_path.is_file():
+        return
+    try:
+        old = json.loads(config_path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{config_path}: not JSON ({e})") from None
+    if "no_noise" in old and bool(old["no_noise"]) != bool(no_noise):
+        raise ValueError(f"{config_path}: rendered with no_noise {old['no_noise']}, asked {bool(no_noise)}; "
+                         "use another --out, or --force to re-render the requested frames")
+    if no_noise or old.get("no_noise", False):
+        return
+    have = old.get("sensor_model", {})
+    diff = [f"{k} {have.get(k)} -> {v}" for k, v in model.as_dict().items() if have.get(k) != v]
+    if diff:
+        raise ValueError(f"{config_path}: rendered with another sensor model ({', '.join(diff)}); use another "
+                         "--out, or --force to re-render the requested frames")
+
+
 def render_video(args) -> int:
     root = ycb.find_ycb_root(args.ycb_root)
     out = Path(args.out)
@@ -425,6 +447,8 @@ def render_video(args) -> int:
     if args.renderer == "mitsuba" and args.motion_blur > 1:
         raise ValueError("--motion-blur is only implemented for --renderer pyrender")
     model = sensor.SensorModel.with_overrides(args.sensor)
+    if not args.force:
+        check_same_sensor(out / "twin_config" / f"{args.video}.json", model, args.no_noise)
     if not todo and (out / "twin_config" / f"{args.video}.json").is_file():
         write_static(out, root, args.video, objects, frames, None)  # nothing to render: no scene needed
         return 0
@@ -433,7 +457,7 @@ def render_video(args) -> int:
     if args.lighting == "ambient":
         scene.lighting = dict(lighting.preset("ambient"), frame="camera")
         scene.config["lighting"] = scene.lighting
-    config = dict(scene.config, sensor_model=model.as_dict())
+    config = dict(scene.config, sensor_model=model.as_dict(), no_noise=bool(args.no_noise))
     if not todo:
         write_static(out, root, args.video, objects, frames, config)
         return 0

@@ -4,8 +4,9 @@
         --out work/objects/006_mustard_bottle/views [--split train|test] [--n-views 150]
 
 The object (YCB-Video model frame Y) sits at the world origin; cameras look at its AABB centre from
-``--distance-factor`` x its bounding-sphere radius, on 3 elevation rings (``--layout rings``) or a
-near-uniform sphere lattice (``--layout icosphere``). Output (``--out``)::
+``--distance-factor`` x its bounding-sphere radius, on a near-uniform sphere lattice (``--layout
+icosphere``, the default since 15 Dec) or 3 elevation rings (``--layout rings``; they leave 21-43 % of
+the YCB-Video frames more than 15 deg from every training view). Output (``--out``)::
 
     rgb/NNNNNN.png     8-bit RGB, object on black (0, 0, 0)
     mask/NNNNNN.png    uint8 0/255, 255 where the ray through the pixel centre hits the object
@@ -42,8 +43,9 @@ def parse_args(argv=None):
                    help="train views, or held-out test views at poses interleaved between them")
     p.add_argument("--n-views", type=int, default=None,
                    help="number of views (default 150 for train, 30 for test)")
-    p.add_argument("--layout", choices=["rings", "icosphere"], default="rings",
-                   help="rings: 3 elevation rings (--elevations); icosphere: near-uniform sphere")
+    p.add_argument("--layout", choices=["rings", "icosphere"], default="icosphere",
+                   help="icosphere (default): near-uniform sphere lattice; rings: 3 elevation rings "
+                        "(--elevations), the default before 15 Dec")
     p.add_argument("--elevations", default="-20,20,55",
                    help="ring elevations in degrees above the object's equator, comma list "
                         "(default -20,20,55)")

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from render_scripts import sensor, ycb
 
@@ -19,22 +20,38 @@ def test_noise_grows_with_z_squared_as_modelled():
         d = plane(z)
         noisy = sensor.noisy_depth(d, K, np.random.default_rng(0), m)
         e = (noisy - d)[noisy > 0]
-        want = m.sigma0_m + m.sigma_quad_m * (z - m.sigma_z0_m) ** 2
+        want = m.sigma_scale * (m.sigma0_m + m.sigma_quad_m * (z - m.sigma_z0_m) ** 2)
         assert abs(e.std() / want - 1) < 0.1, f"z={z}: std {e.std() * 1e3:.2f} mm, model {want * 1e3:.2f} mm"
         assert abs(e.mean()) < 0.1 * want
         stds[z] = e.std()
     assert stds[2.0] > 3 * stds[1.0]
 
 
-def test_quantised_to_a_tenth_of_a_mm_and_png_roundtrip():
+def test_quantised_to_whole_mm_like_the_real_depth_and_png_roundtrip():
     d = plane(0.8123456)
     noisy = sensor.noisy_depth(d, K, np.random.default_rng(1))
-    v = noisy[noisy > 0].astype(np.float64) * 10000
-    assert np.abs(v - np.round(v)).max() < 1e-2
+    v = noisy[noisy > 0].astype(np.float64) * 1000
+    assert np.abs(v - np.round(v)).max() < 1e-3
     png = sensor.depth_to_png16(noisy)
     assert png.dtype == np.uint16
-    np.testing.assert_array_equal(png[noisy > 0], np.round(v).astype(np.uint16))
+    assert (png[noisy > 0] % 10 == 0).all()  # as every value of the real 0050/000629 depth PNG
+    np.testing.assert_array_equal(png[noisy > 0], np.round(v * 10).astype(np.uint16))
     assert (png[noisy == 0] == 0).all()
+    fine = sensor.noisy_depth(d, K, np.random.default_rng(1), sensor.SensorModel(quant_m=1e-4))
+    v = fine[fine > 0].astype(np.float64) * 10000
+    assert np.abs(v - np.round(v)).max() < 1e-2 and (np.round(v) % 10 != 0).mean() > 0.5
+
+
+def test_block_noise_has_unit_variance_and_longer_correlation_with_larger_blocks():
+    lag2 = []
+    for b in (1, 2, 3, 4):
+        n = sensor.correlated_noise(np.random.default_rng(b), 600, 800, b).astype(np.float64)
+        assert abs(n.std() - 1) < 0.03, (b, n.std())
+        assert abs(n.mean()) < 0.03
+        lag2.append(np.corrcoef(n[:, :-2].ravel(), n[:, 2:].ravel())[0, 1])
+    assert abs(lag2[0]) < 0.02 and lag2[1] < lag2[2] < lag2[3]
+    with pytest.raises(ValueError, match="noise_block"):
+        sensor.correlated_noise(np.random.default_rng(0), 10, 10, 0)
 
 
 def test_dropouts_at_depth_edges_mostly_on_far_side():

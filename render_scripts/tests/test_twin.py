@@ -13,7 +13,7 @@ import json
 import numpy as np
 import pytest
 
-from render_scripts import twin, ycb
+from render_scripts import noise_check, twin, ycb
 
 OBJECTS = {"003_cracker_box": 2, "006_mustard_bottle": 5, "035_power_drill": 15}
 
@@ -95,6 +95,43 @@ def test_rendered_frames_are_skipped(twin_0050, capsys):
     assert twin.main([a for a in argv if a != "--quiet"]) == 0
     assert p.stat().st_mtime_ns == before
     assert "1 already rendered" in capsys.readouterr().out
+
+
+def test_twin_depth_noise_is_as_fine_as_the_real_sensors_on_629(twin_0050, ycb_root, tmp_path):
+    # the twin's default sensor model was calibrated on this frame (sensor.py): same fine-scale noise, whole mm
+    out, _ = twin_0050
+    base = ["--real", str(ycb_root / "real/0050/000629-depth.png"), "--twin", str(out), "--video", "0050",
+            "--frame", "629"]
+    assert noise_check.main(base + ["--json", str(tmp_path / "now.json")]) == 0
+    now = json.loads((tmp_path / "now.json").read_text())
+    assert {r["object"] for r in now["rows"]} >= set(OBJECTS)
+    assert 0.7 < now["median_ratio"] < 1.4, now["median_ratio"]
+    assert now["real_step_m"] == pytest.approx(0.001) and now["twin_step_m"] == pytest.approx(0.001)
+    # Nguyen's model as published (the twins before 15 Dec) is about twice as noisy as the real sensor here
+    old = '{"sigma_scale": 1, "noise_block": 2, "quant_m": 0.0001}'
+    assert noise_check.main(base + ["--sensor", old, "--draws", "1", "--json", str(tmp_path / "old.json")]) == 0
+    assert json.loads((tmp_path / "old.json").read_text())["median_ratio"] > 1.6
+
+
+def test_a_twin_of_another_sensor_model_is_refused(twin_0050, ycb_root, tmp_path, capsys):
+    out, argv = twin_0050
+    other = tmp_path / "other"
+    (other / "twin_config").mkdir(parents=True)
+    cfg = json.loads((out / "twin_config" / "0050.json").read_text())
+    assert cfg["no_noise"] is False and cfg["sensor_model"]["sigma_scale"] == 0.5
+    cfg["sensor_model"]["sigma_scale"] = 1.0
+    (other / "twin_config" / "0050.json").write_text(json.dumps(cfg))
+    argv2 = list(argv)
+    argv2[argv2.index("--out") + 1] = str(other)
+    assert twin.main(argv2) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "0050.json" in err and "sigma_scale 1.0 -> 0.5" in err
+    assert not (other / "data").exists()
+    # the same request with --no-noise does not care about the noise model, but a recorded no_noise does
+    cfg["no_noise"] = True
+    (other / "twin_config" / "0050.json").write_text(json.dumps(cfg))
+    assert twin.main(argv2) == 2
+    assert "no_noise True, asked False" in capsys.readouterr().err
 
 
 def test_parse_frames():

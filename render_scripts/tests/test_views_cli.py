@@ -75,6 +75,34 @@ def test_test_split_is_interleaved_with_train():
         assert d.min() > 0.05, layout
 
 
+def _view_dirs(argv):
+    """Unit directions (object centre -> camera) of the views the CLI would render for argv."""
+    args = views.parse_args(["--object", "x", "--out", "x"] + argv)
+    poses = views.view_poses(args, np.zeros(3), 1.0)
+    eyes = np.array([cameras.invert(T)[:3, 3] for T in poses])
+    return eyes / np.linalg.norm(eyes, axis=1, keepdims=True)
+
+
+def test_default_layout_covers_the_whole_sphere_and_test_views_are_off_the_lattice():
+    # The default training views must leave no viewing direction far from a training view: the old ring default
+    # left 21-43 % of the YCB-Video frames more than 15 deg away (render_scripts.coverage).
+    train = _view_dirs([])
+    test = _view_dirs(["--split", "test"])
+    assert len(train) == 150 and len(test) == 30
+    rng = np.random.default_rng(1)
+    probe = rng.normal(size=(4000, 3))
+    probe /= np.linalg.norm(probe, axis=1, keepdims=True)
+
+    def nearest_deg(a, b):
+        return np.degrees(np.arccos(np.clip(a @ b.T, -1, 1))).min(1)
+
+    assert nearest_deg(probe, train).max() < 13.0
+    rings = _view_dirs(["--layout", "rings"])
+    assert nearest_deg(probe, rings).max() > 30.0
+    # held-out views test more than interpolation between neighbours: median >= 5 deg from the train lattice
+    assert np.median(nearest_deg(test, train)) > 5.0
+
+
 def test_missing_object_is_a_one_line_error(ycb_root, tmp_path, capsys):
     rc = views.main(["--object", "999_nothing", "--out", str(tmp_path / "v"), "--ycb-root", str(ycb_root)])
     err = capsys.readouterr().err.strip()
