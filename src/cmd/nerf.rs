@@ -495,37 +495,44 @@ fn update_results(path: &Path, asset: &ObjectAsset) -> Result<()> {
         host,
     );
     let text = std::fs::read_to_string(path).unwrap_or_default();
-    let mut out = if text.contains("| object |") {
-        String::new()
-    } else {
-        RESULTS_HEADER.to_string()
-    };
-    let mut replaced = false;
-    for line in text.lines() {
-        if line.starts_with(&format!("| {} |", m.object)) {
-            out.push_str(&row);
-            replaced = true;
-        } else {
-            out.push_str(line);
-        }
-        out.push('\n');
-    }
-    if !replaced {
-        // Insert after the last table row (or at the end).
-        let mut lines: Vec<&str> = out.lines().collect();
-        let pos = lines
-            .iter()
-            .rposition(|l| l.starts_with('|'))
-            .map(|p| p + 1)
-            .unwrap_or(lines.len());
-        lines.insert(pos, &row);
-        out = lines.join("\n") + "\n";
-    }
+    let out = upsert_row(&text, &m.object, &row);
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).ok();
     }
     std::fs::write(path, out).with_context(|| format!("{}", path.display()))?;
     Ok(())
+}
+
+/// `text` (the results file, or empty) with `row` as the object's row of its **first** table, the one `nerf eval`
+/// writes (header `| object | train views |`): the row replaced if there, else appended to that table. Other tables
+/// that also start rows with the object's name (summaries further down) are left alone. Without that table the
+/// header is put first.
+fn upsert_row(text: &str, object: &str, row: &str) -> String {
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let header = match lines.iter().position(|l| l.starts_with("| object | train views |")) {
+        Some(h) => h,
+        None => {
+            let mut head: Vec<String> = RESULTS_HEADER.lines().map(str::to_string).collect();
+            let h = head.len() - 2;
+            if !lines.is_empty() {
+                head.push(String::new());
+            }
+            head.append(&mut lines);
+            lines = head;
+            h
+        }
+    };
+    // rows: after the header and its |---| line, while lines start with '|'
+    let first = header + 2;
+    let end = (first..lines.len())
+        .find(|&i| !lines[i].starts_with('|'))
+        .unwrap_or(lines.len());
+    let prefix = format!("| {object} |");
+    match (first..end).find(|&i| lines[i].starts_with(&prefix)) {
+        Some(i) => lines[i] = row.to_string(),
+        None => lines.insert(end, row.to_string()),
+    }
+    lines.join("\n") + "\n"
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -691,4 +698,35 @@ fn bench(a: BenchArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn upsert_row_touches_only_the_first_table() {
+        let fresh = upsert_row("", "003_cracker_box", "| 003_cracker_box | A |");
+        assert!(fresh.starts_with("# Object NeRFs"));
+        assert!(fresh.ends_with("|---|\n| 003_cracker_box | A |\n"), "{fresh}");
+        // a later summary table with the same first column, and notes below the first table
+        let text = format!(
+            "{fresh}| 004_sugar_box | B |\n\nNotes.\n\n| object | before → after |\n|---|---|\n\
+             | 003_cracker_box | 1 → 2 |\n"
+        );
+        let out = upsert_row(&text, "003_cracker_box", "| 003_cracker_box | C |");
+        assert!(
+            out.contains("|---|\n| 003_cracker_box | C |\n| 004_sugar_box | B |\n\nNotes."),
+            "{out}"
+        );
+        assert!(out.contains("| 003_cracker_box | 1 → 2 |"), "{out}");
+        assert_eq!(out.matches("| 003_cracker_box |").count(), 2);
+        // a new object goes at the end of the first table, not after the last table
+        let out = upsert_row(&out, "035_power_drill", "| 035_power_drill | D |");
+        assert!(
+            out.contains("| 004_sugar_box | B |\n| 035_power_drill | D |\n\nNotes."),
+            "{out}"
+        );
+        assert!(out.ends_with("| 003_cracker_box | 1 → 2 |\n"), "{out}");
+    }
 }
