@@ -134,25 +134,33 @@ def parse_args(argv=None):
     return p.parse_args(argv)
 
 
-def main(argv=None) -> int:
+def load_twin_frame(root: Path, video: str, frame: int) -> dict:
+    """One twin frame rendered with ``--clean-depth``: ``clean`` and ``noisy`` depth (metres), ``label``, ``K`` and
+    ``classes`` (names, class index = position + 1). Raises FileNotFoundError naming the missing file."""
     import scipy.io
+    stem = f"{frame:06d}"
+    classes_path = root / "image_sets" / "classes.txt"
+    if not classes_path.is_file():
+        raise FileNotFoundError(f"{classes_path}: no such file")
+    data = root / "data" / video
+    meta = data / f"{stem}-meta.mat"
+    if not meta.is_file():
+        raise FileNotFoundError(f"{meta}: no such file")
+    return {"classes": [c.strip() for c in classes_path.read_text().splitlines() if c.strip()],
+            "clean": read_png(root / "clean_depth" / video / f"{stem}-depth.png").astype(float) / 1e4,
+            "noisy": read_png(data / f"{stem}-depth.png").astype(float) / 1e4,
+            "label": read_png(data / f"{stem}-label.png"),
+            "K": scipy.io.loadmat(str(meta))["intrinsic_matrix"]}
+
+
+def main(argv=None) -> int:
     a = parse_args(argv)
-    root = Path(a.twin)
-    stem = f"{a.frame:06d}"
     try:
-        classes_path = root / "image_sets" / "classes.txt"
-        if not classes_path.is_file():
-            raise FileNotFoundError(f"{classes_path}: no such file")
-        classes = [c.strip() for c in classes_path.read_text().splitlines() if c.strip()]
-        if a.object not in classes:
-            raise ValueError(f"{classes_path}: no class {a.object!r}")
-        cls = classes.index(a.object) + 1
-        data = root / "data" / a.video
-        clean = read_png(root / "clean_depth" / a.video / f"{stem}-depth.png").astype(float) / 1e4
-        noisy = read_png(data / f"{stem}-depth.png").astype(float) / 1e4
-        label = read_png(data / f"{stem}-label.png")
-        K = scipy.io.loadmat(str(data / f"{stem}-meta.mat"))["intrinsic_matrix"]
-        out = floor(clean, noisy, label, cls, K, a.draws, a.seed)
+        f = load_twin_frame(Path(a.twin), a.video, a.frame)
+        if a.object not in f["classes"]:
+            raise ValueError(f"{Path(a.twin) / 'image_sets' / 'classes.txt'}: no class {a.object!r}")
+        cls = f["classes"].index(a.object) + 1
+        out = floor(f["clean"], f["noisy"], f["label"], cls, f["K"], a.draws, a.seed)
     except (FileNotFoundError, ValueError) as e:
         print(f"depth_floor: {e}", file=sys.stderr)
         return 2

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from . import sensor
-from .depth_floor import interior_mask, read_png
+from .depth_floor import interior_mask, load_twin_frame, read_png
 
 
 def highpass(r: np.ndarray, m: np.ndarray, sigma: float) -> np.ndarray:
@@ -98,27 +98,20 @@ def parse_args(argv=None):
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    twin = Path(args.twin)
-    stem = f"{args.frame:06d}"
     try:
+        f = load_twin_frame(Path(args.twin), args.video, args.frame)
         real = read_png(Path(args.real)).astype(np.float64) / 10000
-        clean = read_png(twin / "clean_depth" / args.video / f"{stem}-depth.png").astype(np.float64) / 10000
-        label = read_png(twin / "data" / args.video / f"{stem}-label.png")
-        meta_path = twin / "image_sets" / "classes.txt"
-        if not meta_path.is_file():
-            raise FileNotFoundError(f"{meta_path}: no such file")
-        names = {i + 1: n for i, n in enumerate(meta_path.read_text().split())}
+        clean, label = f["clean"], f["label"]
+        names = {i + 1: n for i, n in enumerate(f["classes"])}
         if real.shape != clean.shape:
             raise ValueError(f"{args.real}: {real.shape[1]}x{real.shape[0]} px, the twin frame is "
                              f"{clean.shape[1]}x{clean.shape[0]}")
         if args.sensor is not None:
-            import scipy.io as sio
             model = sensor.SensorModel.with_overrides(args.sensor)
-            K = sio.loadmat(twin / "data" / args.video / f"{stem}-meta.mat")["intrinsic_matrix"]
-            draws = [sensor.noisy_depth(clean.astype(np.float32), K, np.random.default_rng(k), model)
+            draws = [sensor.noisy_depth(clean.astype(np.float32), f["K"], np.random.default_rng(k), model)
                      .astype(np.float64) for k in range(args.draws)]
         else:
-            draws = [read_png(twin / "data" / args.video / f"{stem}-depth.png").astype(np.float64) / 10000]
+            draws = [f["noisy"]]
     except (FileNotFoundError, ValueError) as e:
         print(f"noise_check: {e}", file=sys.stderr)
         return 2
