@@ -99,6 +99,13 @@ twin: setup-venv ## YCB-Video digital twins of the protocol's videos, frames $(T
 
 twin-overlay: setup-venv ## twin frame 0050/000629 beside the real one: work/overlay_0050_000629.png
 	$(PY) -m render_scripts.overlay --video 0050 --frame 629 --out work/overlay_0050_000629.png $(RS_ROOT_ARG)
+
+.PHONY: noise-check
+noise-check: setup-venv ## the twin's depth noise against the real sensor's on 0050/000629 (the sensor model's calibration); NOISE_ARGS go to noise_check
+	@[ -n "$(YCB_ROOT)" ] || { echo "noise-check: no YCB data (set YCB_ROOT)"; exit 1; }
+	$(PY) -m render_scripts.twin --video 0050 --frames 629 --clean-depth --out work/twin_629 $(RS_ROOT_ARG) --quiet
+	$(PY) -m render_scripts.noise_check --real $(YCB_ROOT)/real/0050/000629-depth.png --twin work/twin_629 \
+	  --video 0050 --frame 629 $(NOISE_ARGS)
 # --- end render_scripts targets ---
 
 # --- nerf targets ---
