@@ -24,8 +24,9 @@ Depth (all seeded, applied to the exact z-depth in metres, 0 = no surface):
 interiors of the four objects with depth there (0.79-0.94 m), the real depth minus the exact mesh depth at
 the GT pose, high-passed (Gaussian sigma 3 px) to drop the pose error, has a robust std of 0.60-1.02 mm
 and a lag-1 / lag-2 pixel autocorrelation of 0.68-0.90 / 0.31-0.65. Nguyen's model as published, per
-2x2 block, gave 1.39-1.86 mm (1.9-2.4x the real) and 0.67-0.69 / 0.11-0.14. ``sigma_scale = 0.5``
-with ``noise_block = 3`` gives 0.66-0.86 mm and 0.65-0.71 / 0.28-0.32. The real residual also holds
+2x2 block, gave 1.39-1.86 mm (1.7-2.4x the real, median 2.19x) and 0.67-0.69 / 0.11-0.14. ``sigma_scale =
+0.5`` with ``noise_block = 3`` and ``quant_m = 1 mm`` gives 0.63-0.84 mm (0.77-1.14x, median 0.99x) and
+0.64-0.71 / 0.30-0.33 (the rendered twin of that frame). The real residual also holds
 the mesh's and the GT's own errors, so the real sensor is at most this noisy. (Before 15 Dec the
 twins used Nguyen's model unscaled, per 2x2 block, quantised to 0.1 mm.)
 
