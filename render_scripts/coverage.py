@@ -52,11 +52,15 @@ def camera_direction(T_cam_obj: np.ndarray) -> np.ndarray:
     return -R.T @ t / n
 
 
+def nearest_direction_deg(dirs: np.ndarray, view_dirs: np.ndarray) -> np.ndarray:
+    """For each unit direction (n, 3), the angle in degrees to the nearest of ``view_dirs`` (m, 3)."""
+    cos = np.clip(dirs @ view_dirs.T, -1.0, 1.0).max(axis=1)
+    return np.degrees(np.arccos(cos))
+
+
 def nearest_angles_deg(view_dirs: np.ndarray, poses: np.ndarray) -> np.ndarray:
     """For each pose (n, 4, 4), the angle in degrees between its viewing direction and the nearest view's."""
-    d = np.array([camera_direction(T) for T in poses])
-    cos = np.clip(d @ view_dirs.T, -1.0, 1.0).max(axis=1)
-    return np.degrees(np.arccos(cos))
+    return nearest_direction_deg(np.array([camera_direction(T) for T in poses]), view_dirs)
 
 
 def summary(angles: np.ndarray, far: float) -> dict:

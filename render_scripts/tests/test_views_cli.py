@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from render_scripts import cameras, fetch_ycb, views, ycb
+from render_scripts import cameras, coverage, fetch_ycb, views, ycb
 from render_scripts.exr import read_depth_exr
 
 
@@ -78,9 +78,7 @@ def test_test_split_is_interleaved_with_train():
 def _view_dirs(argv):
     """Unit directions (object centre -> camera) of the views the CLI would render for argv."""
     args = views.parse_args(["--object", "x", "--out", "x"] + argv)
-    poses = views.view_poses(args, np.zeros(3), 1.0)
-    eyes = np.array([cameras.invert(T)[:3, 3] for T in poses])
-    return eyes / np.linalg.norm(eyes, axis=1, keepdims=True)
+    return np.array([coverage.camera_direction(T) for T in views.view_poses(args, np.zeros(3), 1.0)])
 
 
 def test_default_layout_covers_the_whole_sphere_and_test_views_are_off_the_lattice():
@@ -92,10 +90,7 @@ def test_default_layout_covers_the_whole_sphere_and_test_views_are_off_the_latti
     rng = np.random.default_rng(1)
     probe = rng.normal(size=(4000, 3))
     probe /= np.linalg.norm(probe, axis=1, keepdims=True)
-
-    def nearest_deg(a, b):
-        return np.degrees(np.arccos(np.clip(a @ b.T, -1, 1))).min(1)
-
+    nearest_deg = coverage.nearest_direction_deg
     assert nearest_deg(probe, train).max() < 13.0
     rings = _view_dirs(["--layout", "rings"])
     assert nearest_deg(probe, rings).max() > 30.0
