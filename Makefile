@@ -160,7 +160,7 @@ space := $(empty) $(empty)
 ABL_OBJ       ?= 006_mustard_bottle
 ABL_VIDEOS    ?= 0050 0052
 ABL_FRAMES    ?= 1:100
-ABLATIONS     ?= depth-jacobian-off no-occlusion no-cache rgb-features no-robust mesh-template static-keyframe no-motion-prior
+ABLATIONS     ?= depth-jacobian-off no-occlusion no-cache rgb-features no-robust mesh-template static-keyframe no-motion-prior no-shading
 
 .PHONY: paper-table overlays ablations nightly bench-track
 
@@ -200,7 +200,7 @@ ablations: build-release ## each ablation vs the full method on $(ABL_OBJ), twin
 	@$(MAKE) twin TWIN_VIDEOS="$(ABL_VIDEOS)"
 	rm -rf $(RUNS)/ablations
 	@for m in rgb rgbd; do for a in full $(ABLATIONS); do \
-	  case "$$m:$$a" in rgb:depth-jacobian-off|rgb:no-occlusion|rgbd:no-motion-prior) continue;; esac; \
+	  case "$$m:$$a" in rgb:depth-jacobian-off|rgb:no-occlusion|rgbd:no-motion-prior|rgbd:no-shading) continue;; esac; \
 	  abl=$$( [ $$a = full ] || echo --ablation $$a ); \
 	  $(PIXTRACK) eval --method pixtrack --template nerf $$abl --dataset $(TWIN_OUT) --objects $(ABL_OBJ) \
 	    --videos $(subst $(space),$(comma),$(ABL_VIDEOS)) --frames $(ABL_FRAMES) --mode $$m \

@@ -282,11 +282,14 @@ pub enum Ablation {
     /// No motion prior on the coarse levels in RGB (`AlignConfig::coarse_motion_prior = None`): they may slide
     /// along the viewing ray, where their cost is nearly flat.
     NoMotionPrior,
+    /// No shading transfer in RGB (`AlignConfig::shading = None`): the albedo template meets the frame's shading
+    /// unchanged.
+    NoShading,
 }
 
 impl Ablation {
     /// Every ablation.
-    pub const ALL: [Ablation; 8] = [
+    pub const ALL: [Ablation; 9] = [
         Ablation::DepthJacobianOff,
         Ablation::NoOcclusion,
         Ablation::NoCache,
@@ -295,6 +298,7 @@ impl Ablation {
         Ablation::MeshTemplate,
         Ablation::StaticKeyframe,
         Ablation::NoMotionPrior,
+        Ablation::NoShading,
     ];
 
     /// The kebab-case name (also the suffix of the method name in the records: `pixtrack+no-cache`).
@@ -308,6 +312,7 @@ impl Ablation {
             Ablation::MeshTemplate => "mesh-template",
             Ablation::StaticKeyframe => "static-keyframe",
             Ablation::NoMotionPrior => "no-motion-prior",
+            Ablation::NoShading => "no-shading",
         }
     }
 
@@ -332,6 +337,7 @@ impl Ablation {
                 cfg.align.composite_background = false;
             }
             Ablation::NoMotionPrior => cfg.align.coarse_motion_prior = None,
+            Ablation::NoShading => cfg.align.shading = None,
         }
     }
 }
@@ -655,6 +661,9 @@ mod tests {
         let mut cfg = PixTrackConfig::default();
         Ablation::NoMotionPrior.apply(&mut cfg);
         assert!(cfg.align.coarse_motion_prior.is_none());
+        assert!(cfg.align.shading.is_some());
+        Ablation::NoShading.apply(&mut cfg);
+        assert!(cfg.align.shading.is_none());
         assert!(Ablation::parse("no-such-ablation").is_none());
     }
 

@@ -43,7 +43,7 @@ pub struct Args {
     #[arg(long, default_value = "work/objects")]
     pub assets: PathBuf,
     /// Ablations of the pixtrack method (repeatable): depth-jacobian-off, no-occlusion, no-cache, rgb-features,
-    /// no-robust, mesh-template, static-keyframe, no-motion-prior (RGB). The method is recorded as `pixtrack+<ablation>…`.
+    /// no-robust, mesh-template, static-keyframe, no-motion-prior (RGB), no-shading (RGB). The method is recorded as `pixtrack+<ablation>…`.
     #[arg(long, value_delimiter = ',')]
     pub ablation: Vec<String>,
     /// Feature pyramid strides of the pixtrack method, coarse to fine, comma-separated (e.g. 8,4,2,1). Default:

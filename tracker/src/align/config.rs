@@ -265,6 +265,16 @@ pub struct AlignConfig {
     /// levels"): over the 600-frame twin tracks in RGB the relocalisations fall 613 → 60 (cracker 4 → 0, mustard
     /// 9 → 0, bleach 599 → 60) and ADD < 15 % averages 0.932 → 0.993, while the twin check is unchanged.
     pub coarse_motion_prior: Option<MotionPrior>,
+    /// Shading transfer ([`super::shading`]): each pass fits the frame's shading of the object as a function of the
+    /// surface normal (first-order spherical harmonics in linear intensity, robust least squares at the pass's
+    /// start pose) and multiplies the reference colour by it before the reference features are extracted, so that
+    /// an albedo template meets a frame under directional light. `None`: the reference as rendered. Default
+    /// [`super::shading::ShadingConfig::default`], which transfers in RGB only (`with_depth = false`). Measured (15 Dec, twelfth
+    /// session; `results/basin_notes.md`, "Shading transfer"): twin RGB check bleach 83 → 100 %, mustard 0 → 9 %
+    /// (median rotation error 0.27 → 0.09°), the boxes and the drill unchanged at 100 %; 600-frame RGB twin tracks
+    /// bleach relocalisations 50 → 6 and median ADD 2.2 → 1.8 mm, mustard 2.5 → 1.3 mm, the others within
+    /// 0.07 mm; RGB tracking fps within 0.97–1.12× (`bench-track`).
+    pub shading: Option<super::shading::ShadingConfig>,
 }
 
 /// Weights of [`AlignConfig::coarse_motion_prior`]. The defaults were set from the cost's slope, not tuned: along
@@ -303,6 +313,7 @@ impl Default for AlignConfig {
             query_roi_slack: 8,
             query_roi_per_level: true,
             coarse_motion_prior: Some(MotionPrior::default()),
+            shading: Some(super::shading::ShadingConfig::default()),
         }
     }
 }

@@ -294,7 +294,7 @@ fn query_mask_removes_the_background_and_keeps_convergence() {
     let mut cfg = AlignConfig::default();
     let corner_norm = |cfg: &AlignConfig| {
         let view = s.scene.reference(&s.k, &pose, 12);
-        let (_, q) = super::refine::prepare_pass(view, &s.points, &ext, &query, cfg);
+        let (_, q) = super::refine::prepare_pass(view, &pose, &s.points, &ext, &query, cfg);
         let q = q.expect("a region-of-interest query");
         let fine = &q.features.levels.last().expect("a level").map;
         fine.pixel(2, 2).iter().map(|v| v * v).sum::<f32>().sqrt()

@@ -28,6 +28,7 @@ pub mod report;
 pub mod residuals;
 pub mod robust;
 pub mod roi;
+pub mod shading;
 pub mod solve;
 pub mod synthetic;
 
@@ -40,6 +41,7 @@ pub use query::QueryFrame;
 pub use reference::{points_from_view, PreparedReference, ReferenceRenderer, ReferenceView, RenderError};
 pub use refine::{refine, RefineError, RefineReport};
 pub use report::{AlignReport, LevelReport, Termination};
+pub use shading::{ShadingConfig, ShadingFit};
 
 #[cfg(test)]
 mod convergence_tests;

@@ -42,7 +42,7 @@ pub fn cost_profile(
     cfg: &AlignConfig,
 ) -> Result<Vec<Vec<LevelCost>>, RenderError> {
     let view = renderer.render(&query.k, reference_pose)?;
-    let (prep, roi_query) = super::refine::prepare_pass(view, points_obj, extractor, query, cfg);
+    let (prep, roi_query) = super::refine::prepare_pass(view, reference_pose, points_obj, extractor, query, cfg);
     let q = roi_query.as_ref().unwrap_or(query);
     let (weights, _) = occlusion_weights(&prep, q, reference_pose, cfg);
     let levels: Vec<(usize, Vec<usize>)> = (0..prep.strides.len())

@@ -62,13 +62,14 @@ pub struct RefineReport {
 /// restricted to the reference's dilated opacity ([`QueryMask`]) before their features are extracted.
 pub(crate) fn prepare_pass(
     view: ReferenceView,
+    pose: &Pose,
     points_obj: &[Point3<f64>],
     extractor: &dyn FeatureExtractor,
     query: &QueryFrame,
     cfg: &AlignConfig,
 ) -> (PreparedReference, Option<QueryFrame>) {
     let mut roi_query = None;
-    let (prep, _) = prepare_pass_timed(view, points_obj, extractor, query, cfg, &mut roi_query);
+    let (prep, _) = prepare_pass_timed(view, pose, points_obj, extractor, query, cfg, &mut roi_query);
     (prep, roi_query.map(|(_, q)| q))
 }
 
@@ -78,6 +79,7 @@ pub(crate) fn prepare_pass(
 /// (the first two overlap).
 fn prepare_pass_timed(
     mut view: ReferenceView,
+    pose: &Pose,
     points_obj: &[Point3<f64>],
     extractor: &dyn FeatureExtractor,
     query: &QueryFrame,
@@ -138,10 +140,14 @@ fn prepare_pass_timed(
             }
             _ => false,
         };
+    let with_depth = query.depth.is_some() && cfg.depth.active();
     // The reference side and the query's features are independent: extracted concurrently.
     let ((prep, ref_s), fresh) = rayon::join(
         || {
             let t = Instant::now();
+            if let Some(sh) = cfg.shading.as_ref().filter(|sh| sh.with_depth || !with_depth) {
+                super::shading::transfer(&mut view, &query.rgb, pose, sh);
+            }
             if cfg.composite_background {
                 view = view.composited_over(&query.rgb);
             }
@@ -197,7 +203,8 @@ pub fn refine(
             break;
         }
         last_render = Some(view.t_cam_obj);
-        let (prep, [r_s, q_s, p_s]) = prepare_pass_timed(view, points_obj, extractor, query, cfg, &mut roi_query);
+        let (prep, [r_s, q_s, p_s]) =
+            prepare_pass_timed(view, &pose, points_obj, extractor, query, cfg, &mut roi_query);
         ref_s += r_s;
         query_s += q_s;
         prep_s += p_s;
