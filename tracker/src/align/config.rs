@@ -269,11 +269,11 @@ pub struct AlignConfig {
     /// surface normal (first-order spherical harmonics in linear intensity, robust least squares at the pass's
     /// start pose) and multiplies the reference colour by it before the reference features are extracted, so that
     /// an albedo template meets a frame under directional light. `None`: the reference as rendered. Default
-    /// [`super::shading::ShadingConfig::default`], which transfers in RGB only (`with_depth = false`). Measured (15 Dec, twelfth
-    /// session; `results/basin_notes.md`, "Shading transfer"): twin RGB check bleach 83 → 100 %, mustard 0 → 9 %
-    /// (median rotation error 0.27 → 0.09°), the boxes and the drill unchanged at 100 %; 600-frame RGB twin tracks
-    /// bleach relocalisations 50 → 6 and median ADD 2.2 → 1.8 mm, mustard 2.5 → 1.3 mm, the others within
-    /// 0.07 mm; RGB tracking fps within 0.97–1.12× (`bench-track`).
+    /// [`super::shading::ShadingConfig::default`], which transfers in RGB only (`with_depth = false`). Measured
+    /// (15 Dec, twelfth session; `results/basin_notes.md`, "Shading transfer"): twin RGB check bleach 83 → 100 %,
+    /// mustard 0 → 9 % (median rotation error 0.27 → 0.09°), the boxes and the drill unchanged at 100 %; 600-frame
+    /// RGB twin tracks: bleach relocalisations 50 → 6 and median ADD 2.2 → 1.8 mm, mustard 2.5 → 1.4 mm, the
+    /// others within 0.06 mm; RGB tracking fps 0.97–1.12× without it (`bench-track`, interleaved).
     pub shading: Option<super::shading::ShadingConfig>,
 }
 

@@ -11,8 +11,8 @@
 //!
 //! Typical use: build the frame's [`QueryFrame`] once, then [`refine`] each object with its
 //! [`ReferenceRenderer`] (the NeRF), its surface points and the shared [`crate::features::FeatureExtractor`];
-//! `refine` renders a [`ReferenceView`] at the current estimate, builds a [`PreparedReference`] and calls
-//! [`align`] (the optimizer proper), `passes` times.
+//! `refine` renders a [`ReferenceView`] at the current estimate, in RGB shades it like the frame ([`shading`]),
+//! builds a [`PreparedReference`] and calls [`align`] (the optimizer proper), `passes` times.
 
 pub mod cache;
 pub mod config;

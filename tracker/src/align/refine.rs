@@ -2,8 +2,9 @@
 //! for `passes` passes (each re-rendering at the previous pass's result; a pass whose render is the previous
 //! pass's view, as a reference cache hands back, ends the refinement).
 //!
-//! This is the single tracker loop: every ablation (features, depth term, masks, compositing, passes) is a field of
-//! [`AlignConfig`]. The caller builds the frame's [`QueryFrame`] once and may share it between objects.
+//! This is the single tracker loop: every ablation (features, depth term, masks, shading transfer, compositing,
+//! passes) is a field of [`AlignConfig`]. The caller builds the frame's [`QueryFrame`] once and may share it between
+//! objects.
 
 use std::time::Instant;
 
@@ -57,7 +58,8 @@ pub struct RefineReport {
     pub align_seconds: f64,
 }
 
-/// What one pass aligns to: the reference prepared from `view` (composited over the frame when configured) and,
+/// What one pass aligns to: the reference prepared from `view` (shaded like the frame at the estimate `pose` when
+/// [`AlignConfig::shading`] applies, then composited over the frame when configured) and,
 /// when configured, the query's region-of-interest features; with `masks.query_mask_radius`, both images are
 /// restricted to the reference's dilated opacity ([`QueryMask`]) before their features are extracted.
 pub(crate) fn prepare_pass(

@@ -6,15 +6,17 @@
 //! terminator), and the descriptor's local normalisation cancels a gain only where it is locally constant. The
 //! shading of a Lambertian surface under distant light is a smooth function of its normal, `s(n)`, which second-order
 //! spherical harmonics capture to a few per cent (Ramamoorthi & Hanrahan 2001). So, per pass:
-//! 1. every `step`-th pixel of the reference crop with full opacity, a depth and a normal ([`super::reference::
-//!    surface_normal`]) is carried to the frame at the current pose estimate (back-projected with the rendered depth,
-//!    moved by `T_cur · T_ref⁻¹`, projected); its frame luminance `Q` and reference luminance `R` give one equation
-//!    `Q ≈ R · Σ_k l_k Y_k(n)`, the normal rotated into the current camera frame;
-//! 2. the four (`order = 1`) or nine (`order = 2`) coefficients `l` are the iteratively reweighted least-squares solution (Cauchy
-//!    weights at a MAD-based scale, a small ridge on the non-constant terms), so texture misregistered by the
-//!    start's error, occluders and highlights count little;
-//! 3. the reference colour is multiplied by `s(n)` at every pixel of the crop (clamped to `[min_gain, max_gain]`,
-//!    filled in where the normal is missing and smoothed by `smooth_px`).
+//! 1. on every `step`-th pixel of the reference crop with full opacity and a normal (central differences of the
+//!    rendered depth at ±`step` pixels), the pixel is carried to the frame at the current pose estimate
+//!    (back-projected with the rendered depth, moved by `T_cur · T_ref⁻¹`, projected); its frame luminance `Q` and
+//!    reference luminance `R`, both sRGB-decoded to linear intensity, give one equation `Q ≈ R · Σ_k l_k Y_k(n)`,
+//!    the normal rotated into the current camera frame;
+//! 2. the four (`order = 1`, the default) or nine (`order = 2`) coefficients `l` are the iteratively reweighted
+//!    least-squares solution (Cauchy weights at a MAD-based scale, a small ridge on the non-constant terms), so
+//!    texture misregistered by the start's error, occluders and highlights count little;
+//! 3. the reference colour is multiplied by `s(n)` in linear intensity at every pixel of the crop (clamped to
+//!    `[min_gain, max_gain]` times the median gain, filled in where the normal is missing and smoothed by
+//!    `smooth_px`, read between the grid's pixels bilinearly).
 //!
 //! On by default in RGB, off with a depth term ([`ShadingConfig::with_depth`]; [`super::AlignConfig::shading`]);
 //! measured in `results/basin_notes.md`, "Shading transfer".
