@@ -19,6 +19,7 @@ use super::query_mask::QueryMask;
 use super::reference::{PreparedReference, ReferenceRenderer, ReferenceView, RenderError};
 use super::report::{AlignReport, Termination};
 use super::roi::{self, Region};
+use super::shading::ShadingFit;
 use crate::features::FeatureExtractor;
 
 /// Why a refinement could not run.
@@ -56,6 +57,10 @@ pub struct RefineReport {
     pub query_features_seconds: f64,
     /// Seconds spent in the optimizer.
     pub align_seconds: f64,
+    /// Per pass, the shading transfer's fit ([`AlignConfig::shading`]); `None` where it did not run (off, RGB-D
+    /// without `with_depth`, or too few pixels).
+    #[serde(default)]
+    pub shading: Vec<Option<ShadingFit>>,
 }
 
 /// What one pass aligns to: the reference prepared from `view` (shaded like the frame at the estimate `pose` when
@@ -71,7 +76,7 @@ pub(crate) fn prepare_pass(
     cfg: &AlignConfig,
 ) -> (PreparedReference, Option<QueryFrame>) {
     let mut roi_query = None;
-    let (prep, _) = prepare_pass_timed(view, pose, points_obj, extractor, query, cfg, &mut roi_query);
+    let (prep, _, _) = prepare_pass_timed(view, pose, points_obj, extractor, query, cfg, &mut roi_query);
     (prep, roi_query.map(|(_, q)| q))
 }
 
@@ -87,7 +92,7 @@ fn prepare_pass_timed(
     query: &QueryFrame,
     cfg: &AlignConfig,
     roi_query: &mut Option<(Vec<Region>, QueryFrame)>,
-) -> (PreparedReference, [f64; 3]) {
+) -> (PreparedReference, [f64; 3], Option<ShadingFit>) {
     let t0 = Instant::now();
     let (w, h) = (query.k.width, query.k.height);
     let crop = [
@@ -144,12 +149,14 @@ fn prepare_pass_timed(
         };
     let with_depth = query.depth.is_some() && cfg.depth.active();
     // The reference side and the query's features are independent: extracted concurrently.
-    let ((prep, ref_s), fresh) = rayon::join(
+    let ((prep, ref_s, fit), fresh) = rayon::join(
         || {
             let t = Instant::now();
-            if let Some(sh) = cfg.shading.as_ref().filter(|sh| sh.with_depth || !with_depth) {
-                super::shading::transfer(&mut view, &query.rgb, pose, sh);
-            }
+            let fit = cfg
+                .shading
+                .as_ref()
+                .filter(|sh| sh.with_depth || !with_depth)
+                .and_then(|sh| super::shading::transfer(&mut view, &query.rgb, pose, sh));
             if cfg.composite_background {
                 view = view.composited_over(&query.rgb);
             }
@@ -157,7 +164,7 @@ fn prepare_pass_timed(
                 m.apply(&mut view.rgb, view.crop_offset);
             }
             let prep = PreparedReference::new(&view, points_obj, extractor, &cfg.masks);
-            (prep, t.elapsed().as_secs_f64())
+            (prep, t.elapsed().as_secs_f64(), fit)
         },
         || {
             let t = Instant::now();
@@ -176,7 +183,7 @@ fn prepare_pass_timed(
     if let Some(q) = fresh {
         *roi_query = q;
     }
-    (prep, [ref_s, query_s, t0.elapsed().as_secs_f64()])
+    (prep, [ref_s, query_s, t0.elapsed().as_secs_f64()], fit)
 }
 
 /// Refines `init` against `query` for the object `renderer` draws, whose surface points are `points_obj`.
@@ -194,6 +201,7 @@ pub fn refine(
     let (mut ref_s, mut query_s, mut prep_s) = (0.0, 0.0, 0.0);
     let mut last_render: Option<Pose> = None;
     let mut roi_query: Option<(Vec<Region>, QueryFrame)> = None;
+    let mut shading = Vec::new();
     for _ in 0..cfg.passes.max(1) {
         let t0 = Instant::now();
         let view = renderer.render(&query.k, &pose)?;
@@ -205,8 +213,9 @@ pub fn refine(
             break;
         }
         last_render = Some(view.t_cam_obj);
-        let (prep, [r_s, q_s, p_s]) =
+        let (prep, [r_s, q_s, p_s], fit) =
             prepare_pass_timed(view, &pose, points_obj, extractor, query, cfg, &mut roi_query);
+        shading.push(fit);
         ref_s += r_s;
         query_s += q_s;
         prep_s += p_s;
@@ -226,5 +235,6 @@ pub fn refine(
         reference_features_seconds: ref_s,
         query_features_seconds: query_s,
         align_seconds: align_s,
+        shading,
     })
 }

@@ -83,8 +83,9 @@ impl Default for ShadingConfig {
     }
 }
 
-/// A fitted shading: `s(n) = Σ_k l_k Y_k(n)`, `n` in the camera frame of the current estimate.
-#[derive(Debug, Clone, PartialEq)]
+/// A fitted shading: `s(n) = Σ_k l_k Y_k(n)`, `n` in the camera frame of the current estimate (also what
+/// [`super::RefineReport::shading`] reports per pass).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ShadingFit {
     /// The coefficients, in the order of [`basis`].
     pub coefficients: Vec<f64>,
@@ -585,5 +586,28 @@ mod tests {
             features(true, both),
             "RGB-D with with_depth: the transfer changed nothing"
         );
+    }
+
+    /// `refine` reports each pass's fit in RGB and none in RGB-D.
+    #[test]
+    fn refine_reports_the_fits() {
+        use crate::align::{refine, AlignConfig, QueryFrame};
+        use crate::features::GradientExtractor;
+        let (scene, gt) = setup();
+        let k = camera();
+        let truth = |n: &Vector3<f64>| 0.45 + 0.7 * (0.3 * n.x - 0.5 * n.y - 0.8 * n.z).max(0.0);
+        let (frame, _) = shaded_frame(&scene, &gt, &truth);
+        let depth = scene.frame(&k, &gt).depth;
+        let points = scene.surface_points(0.004);
+        let ext = GradientExtractor::default();
+        let start = perturb(&mut Rng::new(5), &gt, 0.005, 1f64.to_radians());
+        let cfg = AlignConfig::default();
+        let rgb = QueryFrame::without_features(frame.clone(), None, k);
+        let rep = refine(&scene, &points, &ext, &rgb, &start, &cfg).expect("RGB refine");
+        assert_eq!(rep.shading.len(), rep.passes.len());
+        assert!(rep.shading.iter().all(|f| f.as_ref().is_some_and(|f| f.pixels >= 200)));
+        let rgbd = QueryFrame::without_features(frame, Some(depth), k);
+        let rep = refine(&scene, &points, &ext, &rgbd, &start, &cfg).expect("RGB-D refine");
+        assert!(!rep.shading.is_empty() && rep.shading.iter().all(Option::is_none));
     }
 }
