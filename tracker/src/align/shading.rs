@@ -543,27 +543,46 @@ mod tests {
         assert_eq!(view.rgb.data, before);
     }
 
+    /// The shaded synthetic scene as a pass sees it: the scene, the GT, the shaded frame, its depth, the points.
+    struct PassScene {
+        scene: SyntheticScene,
+        gt: Pose,
+        frame: ChannelMap,
+        depth: ChannelMap,
+        points: Vec<nalgebra::Point3<f64>>,
+    }
+
+    fn pass_scene() -> PassScene {
+        let (scene, gt) = setup();
+        let truth = |n: &Vector3<f64>| 0.45 + 0.7 * (0.3 * n.x - 0.5 * n.y - 0.8 * n.z).max(0.0);
+        let (frame, _) = shaded_frame(&scene, &gt, &truth);
+        let depth = scene.frame(&camera(), &gt).depth;
+        let points = scene.surface_points(0.004);
+        PassScene {
+            scene,
+            gt,
+            frame,
+            depth,
+            points,
+        }
+    }
+
     /// Through the pass preparation: the transfer changes the reference features of an RGB pass, and leaves those of
     /// an RGB-D pass alone unless `with_depth`.
     #[test]
     fn the_pass_transfers_in_rgb_and_in_rgbd_only_with_depth() {
         use crate::align::{AlignConfig, QueryFrame};
         use crate::features::GradientExtractor;
-        let (scene, gt) = setup();
-        let k = camera();
-        let truth = |n: &Vector3<f64>| 0.45 + 0.7 * (0.3 * n.x - 0.5 * n.y - 0.8 * n.z).max(0.0);
-        let (frame, _) = shaded_frame(&scene, &gt, &truth);
-        let depth = scene.frame(&k, &gt).depth;
-        let points = scene.surface_points(0.004);
-        let ext = GradientExtractor::default();
+        let ps = pass_scene();
+        let (scene, gt, k, ext) = (&ps.scene, ps.gt, camera(), GradientExtractor::default());
         let features = |with_depth_frame: bool, shading: Option<ShadingConfig>| {
-            let query = QueryFrame::without_features(frame.clone(), with_depth_frame.then(|| depth.clone()), k);
+            let query = QueryFrame::without_features(ps.frame.clone(), with_depth_frame.then(|| ps.depth.clone()), k);
             let cfg = AlignConfig {
                 shading,
                 ..AlignConfig::default()
             };
             let view = scene.reference(&k, &gt, 12);
-            let (prep, _) = crate::align::refine::prepare_pass(view, &gt, &points, &ext, &query, &cfg);
+            let (prep, _) = crate::align::refine::prepare_pass(view, &gt, &ps.points, &ext, &query, &cfg);
             prep.features
         };
         let on = Some(ShadingConfig::default());
@@ -593,21 +612,16 @@ mod tests {
     fn refine_reports_the_fits() {
         use crate::align::{refine, AlignConfig, QueryFrame};
         use crate::features::GradientExtractor;
-        let (scene, gt) = setup();
-        let k = camera();
-        let truth = |n: &Vector3<f64>| 0.45 + 0.7 * (0.3 * n.x - 0.5 * n.y - 0.8 * n.z).max(0.0);
-        let (frame, _) = shaded_frame(&scene, &gt, &truth);
-        let depth = scene.frame(&k, &gt).depth;
-        let points = scene.surface_points(0.004);
-        let ext = GradientExtractor::default();
+        let ps = pass_scene();
+        let (scene, gt, k, ext) = (&ps.scene, ps.gt, camera(), GradientExtractor::default());
         let start = perturb(&mut Rng::new(5), &gt, 0.005, 1f64.to_radians());
         let cfg = AlignConfig::default();
-        let rgb = QueryFrame::without_features(frame.clone(), None, k);
-        let rep = refine(&scene, &points, &ext, &rgb, &start, &cfg).expect("RGB refine");
+        let rgb = QueryFrame::without_features(ps.frame.clone(), None, k);
+        let rep = refine(scene, &ps.points, &ext, &rgb, &start, &cfg).expect("RGB refine");
         assert_eq!(rep.shading.len(), rep.passes.len());
         assert!(rep.shading.iter().all(|f| f.as_ref().is_some_and(|f| f.pixels >= 200)));
-        let rgbd = QueryFrame::without_features(frame, Some(depth), k);
-        let rep = refine(&scene, &points, &ext, &rgbd, &start, &cfg).expect("RGB-D refine");
+        let rgbd = QueryFrame::without_features(ps.frame.clone(), Some(ps.depth.clone()), k);
+        let rep = refine(scene, &ps.points, &ext, &rgbd, &start, &cfg).expect("RGB-D refine");
         assert!(!rep.shading.is_empty() && rep.shading.iter().all(Option::is_none));
     }
 }
