@@ -220,7 +220,7 @@ impl NormalGrid {
                 let tv = kc.backproject(xf, yf + sf, zs[2]) - kc.backproject(xf, yf - sf, zs[3]);
                 let c = tu.cross(&tv);
                 let len = c.norm();
-                if !(len > 0.0) {
+                if len.is_nan() || len <= 0.0 {
                     continue;
                 }
                 let c = c / len;
