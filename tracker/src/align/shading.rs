@@ -34,7 +34,8 @@ use crate::lie::ChannelMap;
 #[serde(default, deny_unknown_fields)]
 pub struct ShadingConfig {
     /// Spherical-harmonic order of `s(n)`: 1 (4 terms, the default: on the twins' RGB check bleach 91 → 99 %
-    /// against order 2, mustard 18 → 19 %) or 2 (9 terms).
+    /// against order 2, mustard 18 → 19 %) or 2 (9 terms); anything else is refused when parsed.
+    #[serde(deserialize_with = "order_1_or_2")]
     pub order: u8,
     /// The normals and the gain are computed on every `step`-th reference pixel along each axis (normals from
     /// depth differences at ±`step` pixels); the fit uses those pixels, the gain is read between them bilinearly.
@@ -80,6 +81,17 @@ impl Default for ShadingConfig {
             linear: true,
             with_depth: false,
         }
+    }
+}
+
+fn order_1_or_2<'de, D: serde::Deserializer<'de>>(d: D) -> Result<u8, D::Error> {
+    let v = u8::deserialize(d)?;
+    if v == 1 || v == 2 {
+        Ok(v)
+    } else {
+        Err(serde::de::Error::custom(format!(
+            "shading order must be 1 or 2, got {v}"
+        )))
     }
 }
 
@@ -435,6 +447,20 @@ mod tests {
             );
             assert!((srgb_decode(srgb_encode(v)) - v).abs() < 1e-9, "round trip {v}");
         }
+    }
+
+    #[test]
+    fn order_other_than_1_or_2_is_refused() {
+        let err = serde_json::from_str::<ShadingConfig>(r#"{"order": 3}"#)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("1 or 2"), "{err}");
+        let ok: ShadingConfig = serde_json::from_str(r#"{"order": 2}"#).expect("order 2");
+        assert_eq!(ok.order, 2);
+        assert_eq!(
+            serde_json::from_str::<ShadingConfig>("{}").expect("defaults"),
+            ShadingConfig::default()
+        );
     }
 
     #[test]
