@@ -99,7 +99,7 @@ fn order_1_or_2<'de, D: serde::Deserializer<'de>>(d: D) -> Result<u8, D::Error> 
 /// [`super::RefineReport::shading`] reports per pass).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ShadingFit {
-    /// The coefficients, in the order of [`basis`].
+    /// The coefficients, in the order of `[1, x, y, z, xy, xz, yz, x² − y², 3z² − 1]` (4 or 9 of them).
     pub coefficients: Vec<f64>,
     /// Equations the fit used.
     pub pixels: usize,
@@ -114,20 +114,11 @@ impl ShadingFit {
     }
 }
 
-/// The real spherical-harmonic basis up to order 2 (unnormalised): `[1, x, y, z, xy, xz, yz, x² − y², 3z² − 1]`,
-/// its first `terms` entries.
-pub fn basis(n: &Vector3<f64>, terms: usize) -> Vec<f64> {
-    basis9(n)[..terms.min(9)].to_vec()
-}
-
-/// All nine terms of [`basis`].
+/// The real spherical-harmonic basis up to order 2 (unnormalised): `[1, x, y, z, xy, xz, yz, x² − y², 3z² − 1]`;
+/// order 1 uses its first four terms.
 fn basis9(n: &Vector3<f64>) -> [f64; 9] {
     let (x, y, z) = (n.x, n.y, n.z);
     [1.0, x, y, z, x * y, x * z, y * z, x * x - y * y, 3.0 * z * z - 1.0]
-}
-
-fn luminance(px: &[f32]) -> f64 {
-    px.iter().take(3).map(|&v| v as f64).sum::<f64>() / 3.0
 }
 
 /// sRGB-encoded value in [0, 1] → linear intensity.
@@ -179,13 +170,15 @@ fn encode_fast(v: f32) -> f32 {
     lut(&luts().1, v)
 }
 
-/// Luminance of a pixel, linearised when `linear`.
-fn lum(px: &[f32], linear: bool) -> f64 {
-    if linear {
-        px.iter().take(3).map(|&v| decode_fast(v) as f64).sum::<f64>() / 3.0
-    } else {
-        luminance(px)
-    }
+/// Luminance of a pixel (the mean of its first three channels), linearised when `linear`.
+fn lum(px: impl IntoIterator<Item = f64>, linear: bool) -> f64 {
+    let v = |c: f64| if linear { decode_fast(c as f32) as f64 } else { c };
+    px.into_iter().take(3).map(v).sum::<f64>() / 3.0
+}
+
+/// [`lum`] of a map's pixel.
+fn lum_px(px: &[f32], linear: bool) -> f64 {
+    lum(px.iter().map(|&c| c as f64), linear)
 }
 
 /// The reference normals (reference camera frame) on a grid of every `step`-th crop pixel: grid cell `(i, j)` is
@@ -278,7 +271,7 @@ fn fit_on_grid(
             if a < 0.99 {
                 continue;
             }
-            let r = lum(view.rgb.pixel(x, y), cfg.linear) / a;
+            let r = lum_px(view.rgb.pixel(x, y), cfg.linear) / a;
             if r < cfg.min_luminance {
                 continue;
             }
@@ -288,11 +281,7 @@ fn fit_on_grid(
             if !frame_rgb.sample(u, v, &mut q) || q.iter().any(|&c| c > cfg.saturation) {
                 continue;
             }
-            let qv = if cfg.linear {
-                q.iter().map(|&c| decode_fast(c as f32) as f64).sum::<f64>() / 3.0
-            } else {
-                q.iter().sum::<f64>() / 3.0
-            };
+            let qv = lum(q, cfg.linear);
             let mut yb = basis9(&(rot * n));
             yb.iter_mut().for_each(|b| *b *= r);
             rows.push((yb, qv, r));
@@ -466,11 +455,9 @@ mod tests {
     #[test]
     fn basis_has_the_documented_terms() {
         let n = Vector3::new(0.6, 0.0, 0.8);
-        let b = basis(&n, 9);
-        assert_eq!(b.len(), 9);
+        let b = basis9(&n);
         assert!((b[1] - 0.6).abs() < 1e-12 && (b[3] - 0.8).abs() < 1e-12);
         assert!((b[5] - 0.48).abs() < 1e-12 && (b[8] - (3.0 * 0.64 - 1.0)).abs() < 1e-12);
-        assert_eq!(basis(&n, 4).len(), 4);
     }
 
     /// The frame: the synthetic box at `gt` with its object pixels shaded by `truth(n)` (the frame's own normals).
@@ -545,7 +532,7 @@ mod tests {
                     if v.opacity.pixel(x, y)[0] < 0.99 || x + x0 >= frame.width || y + y0 >= frame.height {
                         continue;
                     }
-                    s += (lum(v.rgb.pixel(x, y), true) - lum(frame.pixel(x + x0, y + y0), true)).abs();
+                    s += (lum_px(v.rgb.pixel(x, y), true) - lum_px(frame.pixel(x + x0, y + y0), true)).abs();
                 }
             }
             s
