@@ -86,6 +86,13 @@ pub struct DepthConfig {
     /// drill); real 0050/000629 at 2 cm / 5° 100 % either way, median ADD cracker 2.1 → 1.5 mm; 600-frame RGB-D
     /// tracks: jitter −7 to +19 %. Mixed, so a switch: `{"depth": {"axial_noise": {}}}`.
     pub axial_noise: Option<AxialNoise>,
+    /// The features' own range: with the depth term active (and `depth_jacobian`), the feature residuals are taken
+    /// at the point moved by `δ·u` along the viewing direction `u` of the object's centre, where `δ` is a nuisance
+    /// parameter that the LM estimates with the pose (a seventh unknown), so that the object's distance is decided
+    /// by the depth alone. A template whose picture is slightly too small or too large (a NeRF's scale error)
+    /// then costs the features an offset `δ` instead of a rotation. `false`: the features and the depth share the
+    /// distance (the paper's eq. 2).
+    pub free_feature_range: bool,
 }
 
 /// Axial depth noise of a structured-light (Kinect-v1 / Xtion class) sensor, metres, after Nguyen, Izadi & Lovell,
@@ -139,6 +146,12 @@ impl DepthConfig {
     pub fn active(&self) -> bool {
         self.enabled && self.weight > 0.0
     }
+
+    /// Whether the features get their own range ([`DepthConfig::free_feature_range`]) at a level whose depth
+    /// weight is `level_weight`: only where the depth observes the distance itself (eq. 5's `∂z/∂ξ`).
+    pub fn frees_feature_range(&self, level_weight: f64) -> bool {
+        self.free_feature_range && self.enabled && self.depth_jacobian && level_weight > 0.0
+    }
 }
 
 /// The source of the depth gradient `∇D` in the depth Jacobian ([`DepthConfig::gradient`]).
@@ -166,6 +179,7 @@ impl Default for DepthConfig {
             max_discontinuity: 0.02,
             gradient: DepthGradient::Model,
             axial_noise: None,
+            free_feature_range: false,
         }
     }
 }

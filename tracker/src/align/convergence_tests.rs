@@ -605,3 +605,138 @@ fn coarse_motion_prior_keeps_rgb_convergence_and_leaves_rgbd_alone() {
     let rgbd_off = run_trials(&s, &ext, &off, true, 10, 2);
     assert_eq!(rgbd_on.errors, rgbd_off.errors, "no prior with a depth term");
 }
+
+#[test]
+fn cost_gradient_is_consistent_with_cost_with_the_feature_range() {
+    // With the features' range offset δ (`depth.free_feature_range`): d(cost)/dξ = 2·g and d(cost)/dδ = 2·g_δ, at
+    // δ ≠ 0; at δ = 0 the pose part equals `accumulate`'s.
+    let s = setup(None);
+    let ext = GradientExtractor::default();
+    let query = QueryFrame::new(&s.frame.rgb, Some(s.frame.depth.clone()), s.k, &ext);
+    let mut cfg = AlignConfig::default();
+    cfg.depth.gradient = DepthGradient::Query;
+    cfg.depth.free_feature_range = true;
+    let mut rng = Rng::new(63);
+    let pose = perturb(&mut rng, &s.gt, 0.004, 1f64.to_radians());
+    let view = s.scene.reference(&s.k, &pose, 12);
+    let prep = PreparedReference::new(&view, &s.points, &ext, &cfg.masks);
+    let w = prep.weights.clone();
+    let dir = pose.translation.vector.normalize();
+    let level = prep.strides.len() - 1;
+    let pts = super::residuals::participating(&prep, level, &w, 0.0);
+    let at = |xi: &crate::lie::Tangent, offset: f64| {
+        let p = crate::lie::left_perturb(xi, &pose);
+        let rn = super::residuals::RangeNuisance { dir, offset };
+        super::residuals::accumulate_with_range(&p, &prep, &query, level, &pts, &w, &cfg, true, Some(rn))
+    };
+    let zero = crate::lie::Tangent::zeros();
+    let plain = super::residuals::accumulate(&pose, &prep, &query, level, &pts, &w, &cfg, true);
+    let n00 = at(&zero, 0.0);
+    assert!((n00.g - plain.g).norm() <= 1e-9 * plain.g.norm() && (n00.cost - plain.cost).abs() < 1e-12);
+    let d0 = 0.002;
+    let n0 = at(&zero, d0);
+    assert!(n0.h_dd > 0.0);
+    let mut num = nalgebra::Vector6::zeros();
+    for k in 0..6 {
+        let h = if k < 3 { 1e-8 } else { 2e-8 };
+        let mut xi = zero;
+        xi[k] = h;
+        let cp = at(&xi, d0).cost;
+        xi[k] = -h;
+        num[k] = (cp - at(&xi, d0).cost) / (2.0 * h);
+    }
+    let err = (num - n0.g * 2.0).norm() / num.norm();
+    assert!(err < 1e-3, "pose: relative error {err}: {num:?} vs {:?}", n0.g * 2.0);
+    let h = 1e-8;
+    let num_d = (at(&zero, d0 + h).cost - at(&zero, d0 - h).cost) / (2.0 * h);
+    let err = (num_d - 2.0 * n0.g_d).abs() / num_d.abs();
+    assert!(err < 1e-3, "δ: relative error {err}: {num_d} vs {}", 2.0 * n0.g_d);
+}
+
+/// The synthetic scene's reference rendered as a picture shrunk by `shrink` about the object's projected centre
+/// (while claiming the true camera): a template with a scale error, as a NeRF's.
+struct ShrunkTemplate<'a> {
+    scene: &'a SyntheticScene,
+    shrink: f64,
+}
+
+impl ReferenceRenderer for ShrunkTemplate<'_> {
+    fn render(&self, k: &Intrinsics, t_cam_obj: &Pose) -> Result<ReferenceView, RenderError> {
+        let c = crate::lie::camera::project(k, &Point3::from(t_cam_obj.translation.vector))
+            .ok_or_else(|| RenderError("behind the camera".into()))?;
+        let s = 1.0 - self.shrink;
+        let shrunk = Intrinsics {
+            fx: k.fx * s,
+            fy: k.fy * s,
+            cx: k.cx * s + (1.0 - s) * c.x,
+            cy: k.cy * s + (1.0 - s) * c.y,
+            ..*k
+        };
+        let mut view = self.scene.reference(&shrunk, t_cam_obj, 12);
+        view.k = *k;
+        Ok(view)
+    }
+}
+
+#[test]
+fn feature_range_absorbs_a_template_scale_error_in_rgbd() {
+    // A template 0.6 % too small makes the features see the object 0.6 % nearer (2.7 mm at 0.45 m) while the depth
+    // sees it where it is. Sharing the range, the two disagree and the pose pays with a rotation; with the
+    // features' own range, the offset δ takes the template's error (negative: nearer) and the rotation stays.
+    let s = setup(None);
+    let ext = GradientExtractor::default();
+    let query = QueryFrame::new(&s.frame.rgb, Some(s.frame.depth.clone()), s.k, &ext);
+    let template = ShrunkTemplate {
+        scene: &s.scene,
+        shrink: 0.006,
+    };
+    let mut shared = AlignConfig::default();
+    shared.depth.weight = 0.03;
+    let mut free = shared.clone();
+    free.depth.free_feature_range = true;
+    let mut rng = Rng::new(64);
+    let (mut rot_shared, mut rot_free, mut t_free, mut offsets) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..6 {
+        let init = perturb(&mut rng, &s.gt, 0.005, 1.5f64.to_radians());
+        let a = refine(&template, &s.points, &ext, &query, &init, &shared).unwrap();
+        let b = refine(&template, &s.points, &ext, &query, &init, &free).unwrap();
+        rot_shared.push(pose_distance(&a.pose, &s.gt).1.to_degrees());
+        let (t, r) = pose_distance(&b.pose, &s.gt);
+        rot_free.push(r.to_degrees());
+        t_free.push(t);
+        let finest = b.passes.last().unwrap().levels.last().unwrap();
+        offsets.push(finest.feature_range_m.expect("the finest level frees the range"));
+        assert!(b.passes.iter().all(|p| p.levels[..p.levels.len() - 1]
+            .iter()
+            .all(|l| l.feature_range_m.is_none())));
+        assert!(a
+            .passes
+            .iter()
+            .all(|p| p.levels.iter().all(|l| l.feature_range_m.is_none())));
+    }
+    let med = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (rs, rf, tf, off) = (
+        med(&mut rot_shared),
+        med(&mut rot_free),
+        med(&mut t_free),
+        med(&mut offsets),
+    );
+    eprintln!(
+        "rotation error: shared {rs:.3}°, free {rf:.3}° ({:.2} mm); offset {:.2} mm",
+        tf * 1e3,
+        off * 1e3
+    );
+    assert!(
+        rs > 0.25,
+        "sharing the range, the template's scale costs a rotation: {rs}°"
+    );
+    assert!(
+        rf < 0.15 && rf < 0.5 * rs,
+        "the features' own range keeps the rotation: {rf}° vs {rs}°"
+    );
+    assert!(tf < 0.3e-3, "translation {tf}");
+    assert!((off + 0.0027).abs() < 0.0012, "offset {off}");
+}

@@ -16,13 +16,14 @@
 use std::time::Instant;
 
 use geometry::Pose;
+use nalgebra::Point3;
 
 use super::config::{AlignConfig, MotionPrior};
 use super::query::QueryFrame;
 use super::reference::PreparedReference;
 use super::report::{AlignReport, LevelReport, Termination};
-use super::residuals::{accumulate, participating_capped};
-use super::solve::{damped_step, SolveMethod};
+use super::residuals::{accumulate_with_range, participating_capped, RangeNuisance};
+use super::solve::{damped_step, damped_step_with_nuisance, SolveMethod};
 use crate::lie::camera::project;
 use crate::lie::se3::{left_perturb, tangent_omega, tangent_t};
 use crate::lie::so3::{hat, log_so3};
@@ -158,6 +159,7 @@ pub fn align(
     let t1 = Instant::now();
     let mut pose = *init;
     let mut levels = Vec::new();
+    let centroid = points_centroid(&prep.points_obj);
     for (rank, level) in (first..n_levels).enumerate() {
         let cap = *cfg
             .lm
@@ -181,7 +183,19 @@ pub fn align(
             .as_ref()
             .filter(|_| level + 1 < n_levels && !has_depth)
             .map(|m| (init, m));
-        let (new_pose, report) = optimize_level(prep, query, level, &weights, &pose, cap, cfg, prior);
+        let level_weight = if level + 1 < n_levels {
+            cfg.depth.coarse_weight
+        } else {
+            cfg.depth.weight
+        };
+        // The features' own range at the finest level only: a coarse level's features hardly see the range, and
+        // there the offset wandered off by centimetres (measured in `results/basin_notes.md`).
+        let finest = level + 1 == n_levels;
+        let range = (has_depth && finest && cfg.depth.frees_feature_range(level_weight)).then(|| RangeNuisance {
+            dir: (pose * centroid).coords.normalize(),
+            offset: 0.0,
+        });
+        let (new_pose, report) = optimize_level(prep, query, level, &weights, &pose, cap, cfg, prior, range);
         pose = new_pose;
         levels.push(report);
     }
@@ -221,7 +235,18 @@ fn add_motion_prior(n: &mut super::residuals::Normal, pose: &Pose, anchor: &Pose
     n.g += jt.transpose() * dt * prior.translation + jw.transpose() * dw * prior.rotation;
 }
 
-/// One level of LM; returns the pose reached and the level's report. `prior`: the motion prior's anchor and weights.
+/// Mean of the object's points (the origin for none): the centre whose viewing direction the features' range
+/// offset moves along.
+fn points_centroid(points: &[Point3<f64>]) -> Point3<f64> {
+    if points.is_empty() {
+        return Point3::origin();
+    }
+    let s = points.iter().fold(nalgebra::Vector3::zeros(), |a, p| a + p.coords);
+    Point3::from(s / points.len() as f64)
+}
+
+/// One level of LM; returns the pose reached and the level's report. `prior`: the motion prior's anchor and weights;
+/// `range`: the features' range offset, estimated with the pose when given (its final value in the report).
 #[allow(clippy::too_many_arguments)]
 fn optimize_level(
     prep: &PreparedReference,
@@ -232,13 +257,15 @@ fn optimize_level(
     max_iterations: usize,
     cfg: &AlignConfig,
     prior: Option<(&Pose, &MotionPrior)>,
+    range: Option<RangeNuisance>,
 ) -> (Pose, LevelReport) {
     let t0 = Instant::now();
     let lm = &cfg.lm;
     let cap = cfg.masks.silhouette_margin_max_px.unwrap_or(f64::INFINITY);
     let points = participating_capped(prep, level, weights, cfg.masks.silhouette_margin, cap);
-    let eval = |pose: &Pose| {
-        let mut n = accumulate(pose, prep, query, level, &points, weights, cfg, true);
+    let eval = |pose: &Pose, offset: f64| {
+        let rn = range.map(|r| RangeNuisance { offset, ..r });
+        let mut n = accumulate_with_range(pose, prep, query, level, &points, weights, cfg, true, rn);
         if let Some((anchor, m)) = prior {
             add_motion_prior(&mut n, pose, anchor, m);
         }
@@ -256,9 +283,11 @@ fn optimize_level(
         solver_fallbacks: 0,
         termination: Termination::TooFewPoints,
         seconds: 0.0,
+        feature_range_m: range.map(|r| r.offset),
     };
     let mut pose = *init;
-    let mut cur = eval(&pose);
+    let mut offset = range.map_or(0.0, |r| r.offset);
+    let mut cur = eval(&pose, offset);
     report.initial_cost = cur.cost;
     if points.len() < lm.min_points || cur.valid_features < lm.min_points {
         report.final_cost = cur.cost;
@@ -270,11 +299,15 @@ fn optimize_level(
     let mut lambda = lm.lambda_init;
     let mut termination = Termination::MaxIterations;
     while report.iterations < max_iterations {
-        if cur.g.amax() < lm.gradient_tol {
+        if cur.g.amax().max(cur.g_d.abs()) < lm.gradient_tol {
             termination = Termination::Gradient;
             break;
         }
-        let Some((delta, how)) = damped_step(&cur.h, &cur.g, lambda) else {
+        let step = match range {
+            None => damped_step(&cur.h, &cur.g, lambda).map(|(d, how)| (d, 0.0, how)),
+            Some(_) => damped_step_with_nuisance(&cur.h, &cur.g, &cur.h_xd, cur.h_dd, cur.g_d, lambda),
+        };
+        let Some((delta, d_offset, how)) = step else {
             termination = Termination::SolverFailed;
             break;
         };
@@ -282,12 +315,14 @@ fn optimize_level(
             report.solver_fallbacks += 1;
         }
         report.iterations += 1;
-        let small =
-            tangent_t(&delta).norm() < lm.step_tol_translation && tangent_omega(&delta).norm() < lm.step_tol_rotation;
+        let small = tangent_t(&delta).norm() < lm.step_tol_translation
+            && tangent_omega(&delta).norm() < lm.step_tol_rotation
+            && d_offset.abs() < lm.step_tol_translation;
         let candidate = left_perturb(&delta, &pose);
-        let next = eval(&candidate);
+        let next = eval(&candidate, offset + d_offset);
         if next.cost < cur.cost {
             pose = candidate;
+            offset += d_offset;
             cur = next;
             report.accepted += 1;
             lambda = (lambda / lm.lambda_factor).max(lm.lambda_min);
@@ -308,6 +343,7 @@ fn optimize_level(
         }
     }
     report.termination = termination;
+    report.feature_range_m = range.map(|_| offset);
     report.final_cost = cur.cost;
     report.valid_features = cur.valid_features;
     report.valid_depth = cur.valid_depth;

@@ -56,6 +56,11 @@ pub struct LevelReport {
     pub termination: Termination,
     /// Wall time of the level, seconds.
     pub seconds: f64,
+    /// With `depth.free_feature_range`: the features' range offset δ at the end of the level, metres (+ = the
+    /// features see the object farther than the pose and the depth put it; a template rendered too small shows as
+    /// a positive δ). `None` where the level ran without it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub feature_range_m: Option<f64>,
 }
 
 /// The result of aligning one object in one frame.

@@ -15,6 +15,9 @@
 //!   `depth.axial_noise` the sensor-noise weight of the point's incidence at the reference pose
 //!   ([`axial_noise_weight`]). Pixels whose bilinear
 //!   support contains a 0 (no measurement) or spans a depth step over `max_discontinuity` are masked.
+//! - **Feature range** (`depth.free_feature_range`, [`RangeNuisance`]): the feature term is taken at
+//!   `p_f = p_cam + δ·u` instead (the depth term stays at `p_cam`), `J_i = ∇F_q · ∂π(p_f)/∂p · [I | −[p_cam]×]`
+//!   and, for the seventh unknown δ, `∇F_q · ∂π(p_f)/∂p · u`; [`Normal`] then also carries `H_ξδ`, `H_δδ`, `g_δ`.
 //! - Gauss–Newton/IRLS: `H = Σ w ρ'(s) JᵀJ`, `g = Σ w ρ'(s) Jᵀr`; cost, `H` and `g` are divided by the number `N` of
 //!   participating points (constant per level), so tolerances do not depend on the point count.
 //! - The sums are formed over fixed chunks of [`ACCUMULATE_CHUNK`] points in parallel (rayon) and the chunks' sums
@@ -33,8 +36,9 @@ use super::config::{AlignConfig, AxialNoise, DepthGradient};
 use super::query::QueryFrame;
 use super::reference::PreparedReference;
 use super::robust::{barron0, barron0_weight};
-use crate::lie::camera::J_px_xi;
+use crate::lie::camera::{project_with_jacobian, J_px_xi};
 use crate::lie::sample::DepthInvalid;
+use crate::lie::se3::J_T;
 
 /// Normal equations and cost of one level at one pose.
 #[derive(Debug, Clone)]
@@ -49,6 +53,23 @@ pub struct Normal {
     pub valid_features: usize,
     /// Points with a valid depth residual.
     pub valid_depth: usize,
+    /// With a [`RangeNuisance`]: the Hessian's cross terms `H_ξδ` of the pose and the features' range offset δ
+    /// (per point; zero without one).
+    pub h_xd: Vector6<f64>,
+    /// With a [`RangeNuisance`]: `H_δδ` (per point; zero without one).
+    pub h_dd: f64,
+    /// With a [`RangeNuisance`]: `g_δ` (per point; zero without one).
+    pub g_d: f64,
+}
+
+/// The features' own range offset ([`super::config::DepthConfig::free_feature_range`]): the feature residuals
+/// are taken at `p_cam + offset·dir`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RangeNuisance {
+    /// Unit viewing direction (camera frame) the offset moves the points along.
+    pub dir: nalgebra::Vector3<f64>,
+    /// The offset δ, metres (+ = farther).
+    pub offset: f64,
 }
 
 /// `∂z/∂ξ` for `p_cam`: the third row of `[I | −[p_cam]×]`.
@@ -139,6 +160,22 @@ pub fn accumulate(
     cfg: &AlignConfig,
     derivatives: bool,
 ) -> Normal {
+    accumulate_with_range(t_cam_obj, prep, query, level, points, weights, cfg, derivatives, None)
+}
+
+/// [`accumulate`] with the features' range offset `range` (see the module contract); `None` is [`accumulate`].
+#[allow(clippy::too_many_arguments)]
+pub fn accumulate_with_range(
+    t_cam_obj: &Pose,
+    prep: &PreparedReference,
+    query: &QueryFrame,
+    level: usize,
+    points: &[usize],
+    weights: &[f64],
+    cfg: &AlignConfig,
+    derivatives: bool,
+    range: Option<RangeNuisance>,
+) -> Normal {
     let mut dc = cfg.depth.clone();
     if level + 1 < query.features.levels.len() {
         dc.weight = dc.coarse_weight;
@@ -152,6 +189,7 @@ pub fn accumulate(
         cfg,
         dc: &dc,
         derivatives,
+        range,
     };
     let mut out = if points.len() <= ACCUMULATE_CHUNK {
         ctx.sum(points)
@@ -168,6 +206,9 @@ pub fn accumulate(
     out.h /= n;
     out.g /= n;
     out.cost /= n;
+    out.h_xd /= n;
+    out.h_dd /= n;
+    out.g_d /= n;
     out
 }
 
@@ -179,6 +220,9 @@ impl Normal {
             cost: 0.0,
             valid_features: 0,
             valid_depth: 0,
+            h_xd: Vector6::zeros(),
+            h_dd: 0.0,
+            g_d: 0.0,
         }
     }
 
@@ -188,6 +232,9 @@ impl Normal {
         self.cost += o.cost;
         self.valid_features += o.valid_features;
         self.valid_depth += o.valid_depth;
+        self.h_xd += o.h_xd;
+        self.h_dd += o.h_dd;
+        self.g_d += o.g_d;
     }
 }
 
@@ -202,6 +249,7 @@ struct Ctx<'a> {
     /// The depth settings of this level (`coarse_weight` applied).
     dc: &'a super::config::DepthConfig,
     derivatives: bool,
+    range: Option<RangeNuisance>,
 }
 
 impl Ctx<'_> {
@@ -234,9 +282,15 @@ impl Ctx<'_> {
             let p_cam = self.t_cam_obj * prep.points_obj[i];
             // Feature residual.
             let fref = &prep.features[level][i * c..(i + 1) * c];
-            let sampled =
-                J_px_xi(&kl, &p_cam).filter(|(px, _)| map.sample_with_grad(px.x, px.y, &mut val, &mut du, &mut dv));
-            if let Some((_, jpx)) = sampled {
+            // With the range nuisance, the pixel Jacobian of the moved point `p_f` (rotation about `p_cam`, the
+            // point the pose moves) and its column for δ.
+            let projected = match self.range {
+                None => J_px_xi(&kl, &p_cam).map(|(px, j)| (px, j, Vector2::zeros())),
+                Some(rn) => project_with_jacobian(&kl, &(p_cam + rn.dir * rn.offset))
+                    .map(|(px, jp)| (px, jp * J_T(&p_cam), jp * rn.dir)),
+            };
+            let sampled = projected.filter(|(px, _, _)| map.sample_with_grad(px.x, px.y, &mut val, &mut du, &mut dv));
+            if let Some((_, jpx, jd)) = sampled {
                 let mut s = 0.0;
                 let mut gram = Matrix2::zeros();
                 let mut b = Vector2::zeros();
@@ -253,7 +307,14 @@ impl Ctx<'_> {
                 out.valid_features += 1;
                 if derivatives {
                     let rw = w * barron0_weight(s, cf);
-                    add_feature_point(&mut hu, &mut gv, &jpx, &(gram * rw), &(b * rw));
+                    let (gw, bw) = (gram * rw, b * rw);
+                    add_feature_point(&mut hu, &mut gv, &jpx, &gw, &bw);
+                    if self.range.is_some() {
+                        let gjd = gw * jd;
+                        out.h_xd += jpx.transpose() * gjd;
+                        out.h_dd += jd.dot(&gjd);
+                        out.g_d += jd.dot(&bw);
+                    }
                 }
             } else {
                 out.cost += w * feature_penalty;
