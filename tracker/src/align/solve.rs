@@ -70,7 +70,7 @@ pub fn damped_step_with_nuisance(
     let diag = h.diagonal();
     let dmax = diag.max().max(h_dd).max(0.0);
     let floor = 1e-9 * dmax + 1e-12;
-    if !(h_dd > floor) {
+    if h_dd.is_nan() || h_dd <= floor {
         return damped_step(h, g, lambda).map(|(d, how)| (d, 0.0, how));
     }
     let c = h_dd + lambda * h_dd;
