@@ -61,7 +61,12 @@ pub struct DepthConfig {
     /// would otherwise dominate the coarse features whose basin we need (measured on the synthetic scene: λ_d = 1
     /// everywhere failed 15 % of 1 cm / 3° trials; 0.1 coarse with 0.3 finest passed all of them).
     pub coarse_weight: f64,
-    /// Barron scale of the normalised depth residual `r/σ_d` (dimensionless).
+    /// Barron scale of the normalised depth residual `r/σ_d` (dimensionless). Default 0.5 (2.5 mm at the default
+    /// σ_d, 2.5–4× the twins' calibrated sensor noise). At 1.0 (before 15 Dec, thirteenth session) a Cauchy
+    /// residual of 7 mm pulled hardest and one of 20 mm still more than an inlier of 2 mm, and the heavy-tailed
+    /// noise of grazing surfaces moved the heavily occluded cracker of twin 0054 by 0.68° (median over its 600
+    /// RGB-D frames; 0.5: 0.15°, jitter over its three tracks 0.57 → 0.27 mm, the other 12 tracks within 0.01 mm
+    /// and 0.002°). Measured in `results/basin_notes.md`.
     pub robust_scale: f64,
     /// `true`: `r_d = D_q(p̂) − z` with `J_d = ∇D_q·∂p̂/∂ξ − ∂z/∂ξ` (eq. 5). `false` (the paper's ablation, depth
     /// "like another feature"): `r_d = D_q(p̂) − D_ref(p_ref)` with `J_d = ∇D_q·∂p̂/∂ξ`.
@@ -174,7 +179,7 @@ impl Default for DepthConfig {
             sigma: 0.005,
             weight: 0.3,
             coarse_weight: 0.1,
-            robust_scale: 1.0,
+            robust_scale: 0.5,
             depth_jacobian: true,
             max_discontinuity: 0.02,
             gradient: DepthGradient::Model,
