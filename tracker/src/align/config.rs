@@ -96,7 +96,11 @@ pub struct DepthConfig {
     /// parameter that the LM estimates with the pose (a seventh unknown), so that the object's distance is decided
     /// by the depth alone. A template whose picture is slightly too small or too large (a NeRF's scale error)
     /// then costs the features an offset `δ` instead of a rotation. `false`: the features and the depth share the
-    /// distance (the paper's eq. 2).
+    /// distance (the paper's eq. 2). It applies at the finest level only (on the coarse levels δ wandered off by
+    /// centimetres) and is reported as `LevelReport::feature_range_m`. Default off, measured (15 Dec, thirteenth
+    /// session, `results/basin_notes.md`): with `weight` 0.03 and `shading.with_depth` it passes the twin RGB-D check
+    /// for the bleach (58 → 98 %) and lifts the mustard (40 → 63 %), but the 600-frame RGB-D tracks lose rotation
+    /// for all five objects (bleach 0.084 → 0.132° median); at the default weight it changes little.
     pub free_feature_range: bool,
 }
 

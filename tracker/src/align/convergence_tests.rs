@@ -190,7 +190,7 @@ fn accumulate_is_the_same_for_any_thread_count_and_matches_one_sum() {
     assert!(pts.len() > super::residuals::ACCUMULATE_CHUNK, "{} points", pts.len());
     let on = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-        pool.install(|| super::residuals::accumulate(&pose, &prep, &query, level, &pts, &w, &cfg, true))
+        pool.install(|| super::residuals::accumulate(&pose, &prep, &query, level, &pts, &w, &cfg, true, None))
     };
     let (a, b) = (on(1), on(3));
     assert_eq!((a.h, a.g, a.cost), (b.h, b.g, b.cost));
@@ -199,7 +199,7 @@ fn accumulate_is_the_same_for_any_thread_count_and_matches_one_sum() {
     let n = pts.len() as f64;
     let (mut h, mut g, mut cost, mut nf) = (nalgebra::Matrix6::zeros(), nalgebra::Vector6::zeros(), 0.0, 0);
     for c in pts.chunks(super::residuals::ACCUMULATE_CHUNK) {
-        let part = super::residuals::accumulate(&pose, &prep, &query, level, c, &w, &cfg, true);
+        let part = super::residuals::accumulate(&pose, &prep, &query, level, c, &w, &cfg, true, None);
         let share = c.len() as f64 / n;
         h += part.h * share;
         g += part.g * share;
@@ -212,42 +212,54 @@ fn accumulate_is_the_same_for_any_thread_count_and_matches_one_sum() {
     assert!((cost - a.cost).abs() <= 1e-12 * a.cost, "cost {cost} vs {}", a.cost);
 }
 
-#[test]
-fn cost_gradient_is_consistent_with_cost_incl_depth() {
-    // d(cost)/dξ = 2·g for the IRLS gradient g (ρ' weights): checks residual/Jacobian scaling of both terms.
+/// The gradient tests' case: the synthetic scene with depth, a reference rendered at a pose perturbed by 4 mm / 1°
+/// (seed `seed`) and prepared with `cfg`'s masks. Returns the set-up, its query, the pose and the reference.
+fn gradient_case(cfg: &AlignConfig, seed: u64) -> (Setup, QueryFrame, Pose, PreparedReference) {
     let s = setup(None);
     let ext = GradientExtractor::default();
     let query = QueryFrame::new(&s.frame.rgb, Some(s.frame.depth.clone()), s.k, &ext);
+    let mut rng = Rng::new(seed);
+    let pose = perturb(&mut rng, &s.gt, 0.004, 1f64.to_radians());
+    let view = s.scene.reference(&s.k, &pose, 12);
+    let prep = PreparedReference::new(&view, &s.points, &ext, &cfg.masks);
+    (s, query, pose, prep)
+}
+
+/// Central differences of `cost` over the six tangent directions, with steps small enough that few points change
+/// bilinear cell (the cost is piecewise smooth).
+fn numeric_pose_gradient(cost: impl Fn(&crate::lie::Tangent) -> f64) -> nalgebra::Vector6<f64> {
+    let mut num = nalgebra::Vector6::zeros();
+    for k in 0..6 {
+        let h = if k < 3 { 1e-8 } else { 2e-8 };
+        let mut xi = crate::lie::Tangent::zeros();
+        xi[k] = h;
+        let cp = cost(&xi);
+        xi[k] = -h;
+        num[k] = (cp - cost(&xi)) / (2.0 * h);
+    }
+    num
+}
+
+#[test]
+fn cost_gradient_is_consistent_with_cost_incl_depth() {
+    // d(cost)/dξ = 2·g for the IRLS gradient g (ρ' weights): checks residual/Jacobian scaling of both terms.
     let mut cfg = AlignConfig::default();
     cfg.depth.weight = 1.0;
     cfg.depth.coarse_weight = 1.0;
     // The exact derivative of the depth residual; `DepthGradient::Model` linearises with the model's surface
     // instead, which `model_depth_gradient_of_a_rendered_plane_matches_the_depth_maps_own` checks.
     cfg.depth.gradient = DepthGradient::Query;
-    let mut rng = Rng::new(61);
-    let pose = perturb(&mut rng, &s.gt, 0.004, 1f64.to_radians());
-    let view = s.scene.reference(&s.k, &pose, 12);
-    let prep = PreparedReference::new(&view, &s.points, &ext, &cfg.masks);
+    let (_s, query, pose, prep) = gradient_case(&cfg, 61);
     let w = prep.weights.clone();
     for level in 0..prep.strides.len() {
         let pts = super::residuals::participating(&prep, level, &w, 0.0);
         let at = |xi: &crate::lie::Tangent| {
             let p = crate::lie::left_perturb(xi, &pose);
-            super::residuals::accumulate(&p, &prep, &query, level, &pts, &w, &cfg, true)
+            super::residuals::accumulate(&p, &prep, &query, level, &pts, &w, &cfg, true, None)
         };
         let n0 = at(&crate::lie::Tangent::zeros());
         assert!(n0.valid_depth > 100);
-        let mut num = nalgebra::Vector6::zeros();
-        for k in 0..6 {
-            // Steps small enough that few points change bilinear cell (the cost is piecewise smooth).
-            let h = if k < 3 { 1e-8 } else { 2e-8 };
-            let mut xi = crate::lie::Tangent::zeros();
-            xi[k] = h;
-            let cp = at(&xi).cost;
-            xi[k] = -h;
-            let cm = at(&xi).cost;
-            num[k] = (cp - cm) / (2.0 * h);
-        }
+        let num = numeric_pose_gradient(|xi| at(xi).cost);
         let err = (num - n0.g * 2.0).norm() / num.norm();
         assert!(
             err < 1e-3,
@@ -609,17 +621,11 @@ fn coarse_motion_prior_keeps_rgb_convergence_and_leaves_rgbd_alone() {
 #[test]
 fn cost_gradient_is_consistent_with_cost_with_the_feature_range() {
     // With the features' range offset δ (`depth.free_feature_range`): d(cost)/dξ = 2·g and d(cost)/dδ = 2·g_δ, at
-    // δ ≠ 0; at δ = 0 the pose part equals `accumulate`'s.
-    let s = setup(None);
-    let ext = GradientExtractor::default();
-    let query = QueryFrame::new(&s.frame.rgb, Some(s.frame.depth.clone()), s.k, &ext);
+    // δ ≠ 0; at δ = 0 the pose part equals the plain accumulation's.
     let mut cfg = AlignConfig::default();
     cfg.depth.gradient = DepthGradient::Query;
     cfg.depth.free_feature_range = true;
-    let mut rng = Rng::new(63);
-    let pose = perturb(&mut rng, &s.gt, 0.004, 1f64.to_radians());
-    let view = s.scene.reference(&s.k, &pose, 12);
-    let prep = PreparedReference::new(&view, &s.points, &ext, &cfg.masks);
+    let (_s, query, pose, prep) = gradient_case(&cfg, 63);
     let w = prep.weights.clone();
     let dir = pose.translation.vector.normalize();
     let level = prep.strides.len() - 1;
@@ -627,24 +633,16 @@ fn cost_gradient_is_consistent_with_cost_with_the_feature_range() {
     let at = |xi: &crate::lie::Tangent, offset: f64| {
         let p = crate::lie::left_perturb(xi, &pose);
         let rn = super::residuals::RangeNuisance { dir, offset };
-        super::residuals::accumulate_with_range(&p, &prep, &query, level, &pts, &w, &cfg, true, Some(rn))
+        super::residuals::accumulate(&p, &prep, &query, level, &pts, &w, &cfg, true, Some(rn))
     };
     let zero = crate::lie::Tangent::zeros();
-    let plain = super::residuals::accumulate(&pose, &prep, &query, level, &pts, &w, &cfg, true);
+    let plain = super::residuals::accumulate(&pose, &prep, &query, level, &pts, &w, &cfg, true, None);
     let n00 = at(&zero, 0.0);
     assert!((n00.g - plain.g).norm() <= 1e-9 * plain.g.norm() && (n00.cost - plain.cost).abs() < 1e-12);
     let d0 = 0.002;
     let n0 = at(&zero, d0);
     assert!(n0.h_dd > 0.0);
-    let mut num = nalgebra::Vector6::zeros();
-    for k in 0..6 {
-        let h = if k < 3 { 1e-8 } else { 2e-8 };
-        let mut xi = zero;
-        xi[k] = h;
-        let cp = at(&xi, d0).cost;
-        xi[k] = -h;
-        num[k] = (cp - at(&xi, d0).cost) / (2.0 * h);
-    }
+    let num = numeric_pose_gradient(|xi| at(xi, d0).cost);
     let err = (num - n0.g * 2.0).norm() / num.norm();
     assert!(err < 1e-3, "pose: relative error {err}: {num:?} vs {:?}", n0.g * 2.0);
     let h = 1e-8;

@@ -22,7 +22,7 @@ use super::config::{AlignConfig, MotionPrior};
 use super::query::QueryFrame;
 use super::reference::PreparedReference;
 use super::report::{AlignReport, LevelReport, Termination};
-use super::residuals::{accumulate_with_range, participating_capped, RangeNuisance};
+use super::residuals::{accumulate, participating_capped, RangeNuisance};
 use super::solve::{damped_step, damped_step_with_nuisance, SolveMethod};
 use crate::lie::camera::project;
 use crate::lie::se3::{left_perturb, tangent_omega, tangent_t};
@@ -265,7 +265,7 @@ fn optimize_level(
     let points = participating_capped(prep, level, weights, cfg.masks.silhouette_margin, cap);
     let eval = |pose: &Pose, offset: f64| {
         let rn = range.map(|r| RangeNuisance { offset, ..r });
-        let mut n = accumulate_with_range(pose, prep, query, level, &points, weights, cfg, true, rn);
+        let mut n = accumulate(pose, prep, query, level, &points, weights, cfg, true, rn);
         if let Some((anchor, m)) = prior {
             add_motion_prior(&mut n, pose, anchor, m);
         }

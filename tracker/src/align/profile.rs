@@ -60,7 +60,7 @@ pub fn cost_profile(
             levels
                 .iter()
                 .map(|(l, pts)| {
-                    let n = accumulate(pose, &prep, q, *l, pts, &weights, cfg, false);
+                    let n = accumulate(pose, &prep, q, *l, pts, &weights, cfg, false, None);
                     LevelCost {
                         stride: prep.strides[*l],
                         cost: n.cost,

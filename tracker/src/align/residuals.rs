@@ -145,27 +145,13 @@ pub fn participating_capped(
 /// sums added in chunk order, so the result does not depend on the number of threads (or on how they interleave).
 pub const ACCUMULATE_CHUNK: usize = 128;
 
-/// Accumulates the cost (and, if `derivatives`, `H` and `g`) of `points` at `level` for pose `t_cam_obj`.
+/// Accumulates the cost (and, if `derivatives`, `H` and `g`) of `points` at `level` for pose `t_cam_obj`, with
+/// the features' range offset `range` when given (see the module contract).
 ///
 /// The points are split into chunks of [`ACCUMULATE_CHUNK`], summed in parallel (rayon) and the partial sums added
 /// in chunk order: deterministic for any thread count.
 #[allow(clippy::too_many_arguments)]
 pub fn accumulate(
-    t_cam_obj: &Pose,
-    prep: &PreparedReference,
-    query: &QueryFrame,
-    level: usize,
-    points: &[usize],
-    weights: &[f64],
-    cfg: &AlignConfig,
-    derivatives: bool,
-) -> Normal {
-    accumulate_with_range(t_cam_obj, prep, query, level, points, weights, cfg, derivatives, None)
-}
-
-/// [`accumulate`] with the features' range offset `range` (see the module contract); `None` is [`accumulate`].
-#[allow(clippy::too_many_arguments)]
-pub fn accumulate_with_range(
     t_cam_obj: &Pose,
     prep: &PreparedReference,
     query: &QueryFrame,
