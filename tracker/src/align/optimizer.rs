@@ -159,7 +159,6 @@ pub fn align(
     let t1 = Instant::now();
     let mut pose = *init;
     let mut levels = Vec::new();
-    let centroid = points_centroid(&prep.points_obj);
     for (rank, level) in (first..n_levels).enumerate() {
         let cap = *cfg
             .lm
@@ -192,7 +191,7 @@ pub fn align(
         // there the offset wandered off by centimetres (measured in `results/basin_notes.md`).
         let finest = level + 1 == n_levels;
         let range = (has_depth && finest && cfg.depth.frees_feature_range(level_weight)).then(|| RangeNuisance {
-            dir: (pose * centroid).coords.normalize(),
+            dir: (pose * points_centroid(&prep.points_obj)).coords.normalize(),
             offset: 0.0,
         });
         let (new_pose, report) = optimize_level(prep, query, level, &weights, &pose, cap, cfg, prior, range);
