@@ -8,6 +8,11 @@
 //! - Stopping rules, in order: `max|g| < gradient_tol` → `Gradient`; an accepted step with `‖δ_t‖ < step_tol_translation`
 //!   and `‖δ_ω‖ < step_tol_rotation` → `Step`; a rejected step that is itself below both tolerances → `Step`;
 //!   λ > `lambda_max` → `NoDecrease`; iteration cap → `MaxIterations` (a report, not an error).
+//! - With `depth.free_feature_range` and an active depth term, the finest level solves for a seventh unknown, the
+//!   features' range offset ([`super::residuals::RangeNuisance`], starting at 0, along the viewing direction of
+//!   the points' centroid at the level's start pose), with the same damping, acceptance and stopping rules (its step
+//!   counts against `step_tol_translation`, its gradient against `gradient_tol`); it is reported, not applied to
+//!   the pose.
 //! - Masks: points get the prepared weight `w_i`; with sensor depth and `masks.occlusion`, a point whose sensor depth
 //!   at its projection (or any pixel within `occlusion_dilation`) is nearer than its z by more than
 //!   `occlusion_threshold` gets `w_i = 0` (feature and depth terms) for the level. The test is made at the start of every level, at that level's starting pose; the report
