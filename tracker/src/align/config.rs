@@ -65,8 +65,8 @@ pub struct DepthConfig {
     /// σ_d, 2.5–4× the twins' calibrated sensor noise). At 1.0 (before 15 Dec, thirteenth session) a Cauchy
     /// residual of 7 mm pulled hardest and one of 20 mm still more than an inlier of 2 mm, and the heavy-tailed
     /// noise of grazing surfaces moved the heavily occluded cracker of twin 0054 by 0.68° (median over its 600
-    /// RGB-D frames; 0.5: 0.15°, jitter over its three tracks 0.57 → 0.27 mm, the other 12 tracks within 0.01 mm
-    /// and 0.002°). Measured in `results/basin_notes.md`.
+    /// RGB-D frames; 0.5: 0.15°, jitter over its three tracks 0.57 → 0.27 mm, the other tracks within 0.005 mm
+    /// and 0.01°). Measured in `results/basin_notes.md`.
     pub robust_scale: f64,
     /// `true`: `r_d = D_q(p̂) − z` with `J_d = ∇D_q·∂p̂/∂ξ − ∂z/∂ξ` (eq. 5). `false` (the paper's ablation, depth
     /// "like another feature"): `r_d = D_q(p̂) − D_ref(p_ref)` with `J_d = ∇D_q·∂p̂/∂ξ`.
