@@ -156,10 +156,10 @@ impl DepthConfig {
         self.enabled && self.weight > 0.0
     }
 
-    /// Whether the features get their own range ([`DepthConfig::free_feature_range`]) at a level whose depth
-    /// weight is `level_weight`: only where the depth observes the distance itself (eq. 5's `∂z/∂ξ`).
-    pub fn frees_feature_range(&self, level_weight: f64) -> bool {
-        self.free_feature_range && self.enabled && self.depth_jacobian && level_weight > 0.0
+    /// Whether the features get their own range ([`DepthConfig::free_feature_range`]): only where the depth term
+    /// takes part and observes the distance itself (eq. 5's `∂z/∂ξ`).
+    pub fn frees_feature_range(&self) -> bool {
+        self.free_feature_range && self.active() && self.depth_jacobian
     }
 }
 

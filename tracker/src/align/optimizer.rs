@@ -187,15 +187,10 @@ pub fn align(
             .as_ref()
             .filter(|_| level + 1 < n_levels && !has_depth)
             .map(|m| (init, m));
-        let level_weight = if level + 1 < n_levels {
-            cfg.depth.coarse_weight
-        } else {
-            cfg.depth.weight
-        };
         // The features' own range at the finest level only: a coarse level's features hardly see the range, and
         // there the offset wandered off by centimetres (measured in `results/basin_notes.md`).
         let finest = level + 1 == n_levels;
-        let range = (has_depth && finest && cfg.depth.frees_feature_range(level_weight)).then(|| RangeNuisance {
+        let range = (has_depth && finest && cfg.depth.frees_feature_range()).then(|| RangeNuisance {
             dir: (pose * points_centroid(&prep.points_obj)).coords.normalize(),
             offset: 0.0,
         });

@@ -273,13 +273,24 @@ pub fn surface_normal(
     };
     let tu = at(h, 0.0)? - at(-h, 0.0)?;
     let tv = at(0.0, h)? - at(0.0, -h)?;
-    let n = tu.cross(&tv);
+    facing_normal(&tu, &tv, k, u, v)
+}
+
+/// The unit normal of the surface spanned by the tangents `tu`, `tv` at pixel `(u, v)` of camera `k`, turned to
+/// face the camera (against the ray to the surface); `None` when the tangents are degenerate.
+pub(crate) fn facing_normal(
+    tu: &nalgebra::Vector3<f64>,
+    tv: &nalgebra::Vector3<f64>,
+    k: &Intrinsics,
+    u: f64,
+    v: f64,
+) -> Option<nalgebra::Vector3<f64>> {
+    let n = tu.cross(tv);
     let len = n.norm();
     if len.is_nan() || len <= 0.0 {
         return None;
     }
     let n = n / len;
-    // Facing the camera: the normal points against the ray to the surface.
     let ray = k.backproject(u, v, 1.0).coords;
     Some(if n.dot(&ray) > 0.0 { -n } else { n })
 }

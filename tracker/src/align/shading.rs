@@ -25,7 +25,7 @@ use geometry::Pose;
 use nalgebra::{DMatrix, DVector, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::reference::ReferenceView;
+use super::reference::{facing_normal, ReferenceView};
 use crate::features::ops;
 use crate::lie::ChannelMap;
 
@@ -223,15 +223,7 @@ impl NormalGrid {
                 let (xf, yf, sf) = (x as f64, y as f64, step as f64);
                 let tu = kc.backproject(xf + sf, yf, zs[0]) - kc.backproject(xf - sf, yf, zs[1]);
                 let tv = kc.backproject(xf, yf + sf, zs[2]) - kc.backproject(xf, yf - sf, zs[3]);
-                let c = tu.cross(&tv);
-                let len = c.norm();
-                if len.is_nan() || len <= 0.0 {
-                    continue;
-                }
-                let c = c / len;
-                // facing the camera: against the ray to the surface
-                let ray = kc.backproject(xf, yf, 1.0).coords;
-                n[j * gw + i] = Some(if c.dot(&ray) > 0.0 { -c } else { c });
+                n[j * gw + i] = facing_normal(&tu, &tv, &kc, xf, yf);
             }
         }
         NormalGrid { step, gw, gh, n }
