@@ -82,14 +82,21 @@ TWIN_ARGS      ?=
 # bleach 0051 0054 0055; drill 0050 0054 0056 -> the union of their videos
 TWIN_VIDEOS    ?= 0046 0049 0050 0051 0052 0054 0055 0056 0059
 RS_ROOT_ARG     = $(if $(YCB_ROOT),--ycb-root $(YCB_ROOT),)
+# calibration views of an asset's scale (`pixtrack nerf calibrate`): 40 directions of a rotated test lattice (none
+# of them a training or test view), the YCB-Video camera at 640x480, 7.5 bounding-sphere radii away (the twins'
+# distance for the mustard bottle), the training views' ambient light
+CALIB_VIEWS_ARGS ?= --split test --n-views 40 --seed 7 --distance-factor 7.5 --fx 1066.8 --fy 1067.5 \
+  --cx 312.98 --cy 241.31 --width 640 --height 480
 
 .PHONY: views twin twin-overlay
 
-views: setup-venv ## training + test views of $(OBJ) into work/objects/$(OBJ)/views{,_test}
+views: setup-venv ## training, test and calibration views of $(OBJ) into work/objects/$(OBJ)/views{,_test,_calib}
 	$(PY) -m render_scripts.views --object $(OBJ) --renderer $(VIEWS_RENDERER) --split train \
 	  --out work/objects/$(OBJ)/views $(RS_ROOT_ARG) $(VIEWS_ARGS)
 	$(PY) -m render_scripts.views --object $(OBJ) --renderer $(VIEWS_RENDERER) --split test \
 	  --out work/objects/$(OBJ)/views_test $(RS_ROOT_ARG) $(VIEWS_ARGS)
+	$(PY) -m render_scripts.views --object $(OBJ) --renderer $(VIEWS_RENDERER) \
+	  --out work/objects/$(OBJ)/views_calib $(RS_ROOT_ARG) $(CALIB_VIEWS_ARGS)
 
 twin: setup-venv ## YCB-Video digital twins of the protocol's videos, frames $(TWIN_FRAMES), into $(TWIN_OUT)
 	@for v in $(TWIN_VIDEOS); do \
@@ -121,12 +128,17 @@ NERF_BIN   = $(RELEASE_BIN)
 NERF_BENCH_OBJECTS ?= 003_cracker_box 004_sugar_box 006_mustard_bottle 021_bleach_cleanser 035_power_drill
 NERF_BENCH_ARGS    ?= --reps 1
 
-.PHONY: nerf nerf-train nerf-eval nerf-points nerf-rebake bench-nerf
+.PHONY: nerf nerf-train nerf-calib nerf-eval nerf-points nerf-rebake bench-nerf
 
-nerf: views nerf-train nerf-eval ## views + NeRF asset + held-out evaluation of $(OBJ) into $(NERF_DIR)/$(OBJ)
+nerf: views nerf-train nerf-calib nerf-eval ## views + NeRF asset + scale calibration + held-out evaluation of $(OBJ) into $(NERF_DIR)/$(OBJ)
 
 nerf-train: build-release ## train the NeRF asset of $(OBJ) from work/objects/$(OBJ)/views into $(NERF_DIR)/$(OBJ)
 	$(NERF_BIN) nerf train --views work/objects/$(OBJ)/views --out $(NERF_DIR)/$(OBJ) $(or $(NERF_ARGS),$(NERF_ARGS_$(OBJ)))
+
+nerf-calib: build-release setup-venv ## calibrate the scale of $(NERF_DIR)/$(OBJ) on work/objects/$(OBJ)/views_calib (RGB from the GT: no bias along the ray)
+	@[ -f work/objects/$(OBJ)/views_calib/transforms.json ] || $(PY) -m render_scripts.views --object $(OBJ) \
+	  --renderer $(VIEWS_RENDERER) --out work/objects/$(OBJ)/views_calib $(RS_ROOT_ARG) $(CALIB_VIEWS_ARGS)
+	$(NERF_BIN) nerf calibrate --asset $(NERF_DIR)/$(OBJ) --views work/objects/$(OBJ)/views_calib
 
 nerf-eval: build-release ## evaluate $(NERF_DIR)/$(OBJ) on work/objects/$(OBJ)/views_test -> results/nerf.md
 	$(NERF_BIN) nerf eval --asset $(NERF_DIR)/$(OBJ) --views work/objects/$(OBJ)/views_test --results results/nerf.md

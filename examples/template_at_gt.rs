@@ -142,8 +142,8 @@ fn views(a: &[String]) -> anyhow::Result<()> {
     ];
     for (t, tp) in combos {
         for mode in [Mode::Rgb, Mode::Rgbd] {
-            let (renderer, _) = method.template(object, &cfg_of(t))?;
-            let (_, points) = method.template(object, &cfg_of(tp))?;
+            let (renderer, _) = method.template(object, &cfg_of(t), mode)?;
+            let (_, points) = method.template(object, &cfg_of(tp), mode)?;
             let tracker = harness::pixtrack::PixTrack::new(renderer, points, &cfg_of(t), mode);
             let (mut dr, mut dt, mut along) = (Vec::new(), Vec::new(), Vec::new());
             // the error in the object frame (`T_gt⁻¹ · T_est`): a rigid offset of the template shows as a mean

@@ -12,6 +12,7 @@ pub mod basin;
 pub mod basin_report;
 pub mod bench;
 pub mod bop_export;
+pub mod calibrate;
 pub mod demo;
 pub mod error;
 pub mod hold;

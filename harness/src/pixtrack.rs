@@ -62,6 +62,32 @@ pub enum ReferenceSource {
     StaticKeyframe,
 }
 
+/// Where the NeRF asset's calibrated scale ([`tracker::nerf::Manifest::scale`], `pixtrack nerf calibrate`) applies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NerfScale {
+    /// In RGB only, where the picture's size alone decides the object's distance (default). With depth the
+    /// depth decides it, and the scaled picture was measured to cost the bottles' rotation
+    /// (`results/basin_notes.md`).
+    #[default]
+    Rgb,
+    /// In both modes.
+    All,
+    /// Nowhere: the NeRF as trained.
+    Off,
+}
+
+impl NerfScale {
+    /// Whether the calibrated scale is used when tracking in `mode`.
+    pub fn applies(self, mode: Mode) -> bool {
+        match self {
+            NerfScale::Rgb => mode == Mode::Rgb,
+            NerfScale::All => true,
+            NerfScale::Off => false,
+        }
+    }
+}
+
 fn default_strides() -> Vec<u32> {
     tracker::features::DEFAULT_STRIDES.to_vec()
 }
@@ -84,6 +110,9 @@ fn default_keyframes_subdir() -> String {
 pub struct PixTrackConfig {
     /// Reference template.
     pub template: Template,
+    /// Where the NeRF asset's calibrated scale is used (the mesh template has none).
+    #[serde(default)]
+    pub nerf_scale: NerfScale,
     /// Folder of the object assets (`<assets>/<object>/manifest.json`), for the NeRF template.
     pub assets: PathBuf,
     /// Alignment settings (every ablation is a switch there).
@@ -173,6 +202,7 @@ impl Default for PixTrackConfig {
     fn default() -> Self {
         PixTrackConfig {
             template: Template::Nerf,
+            nerf_scale: NerfScale::default(),
             assets: PathBuf::from("work/objects"),
             align: AlignConfig::default(),
             cache: Some(CacheConfig::default()),
@@ -201,7 +231,8 @@ pub struct PixTrackMethod {
     loaded: std::sync::Mutex<std::collections::BTreeMap<String, LoadedNerf>>,
 }
 
-type LoadedNerf = (&'static tracker::nerf::BakedGrid, Vec<Point3<f64>>);
+/// An object's baked grid, its surface points (as trained) and its calibrated scale ([`NerfScale`]).
+type LoadedNerf = (&'static tracker::nerf::BakedGrid, Vec<Point3<f64>>, f64);
 
 impl PixTrackMethod {
     /// The method over `models_dir` (points.xyz, meshes) with `frames` (model_frames.json) and `cfg`.
@@ -228,6 +259,8 @@ impl PixTrackMethod {
                 "{e} (build it with `make nerf OBJ={object}`, or use --template mesh)"
             ))
         })?;
+        // checked at load: finite, 0.5–2
+        let scale = asset.manifest.scale;
         let points: Vec<Point3<f64>> = asset
             .points
             .points
@@ -236,8 +269,8 @@ impl PixTrackMethod {
             .collect();
         // kept for the whole run: one grid per object, shared by its tracks
         let grid: &'static tracker::nerf::BakedGrid = Box::leak(Box::new(asset.baked));
-        loaded.insert(object.to_string(), (grid, points.clone()));
-        Ok((grid, points))
+        loaded.insert(object.to_string(), (grid, points.clone(), scale));
+        Ok((grid, points, scale))
     }
 }
 
@@ -418,18 +451,28 @@ impl PixTrackMethod {
             let points = kf.points(diameter * cfg.point_voxel_fraction, 2);
             return Ok(PixTrack::new(TemplateRenderer::Keyframes(kf), points, cfg, mode));
         }
-        let (inner, points) = self.template(object, cfg)?;
+        let (inner, points) = self.template(object, cfg, mode)?;
         Ok(PixTrack::new(inner, points, cfg, mode))
     }
 
-    /// The template renderer of `object` under `cfg.template`, with its alignment points (object frame): the NeRF
-    /// asset's points for the NeRF, one mesh vertex per voxel of `cfg.point_voxel_fraction` of the diameter for the
-    /// mesh.
-    pub fn template(&self, object: &str, cfg: &PixTrackConfig) -> Result<(TemplateRenderer, Vec<Point3<f64>>)> {
+    /// The template renderer of `object` under `cfg.template` for tracking in `mode`, with its alignment points
+    /// (object frame): the NeRF asset's points for the NeRF (its picture at the asset's calibrated scale where
+    /// `cfg.nerf_scale` applies in `mode`), one mesh vertex per voxel of `cfg.point_voxel_fraction` of the
+    /// diameter for the mesh.
+    pub fn template(
+        &self,
+        object: &str,
+        cfg: &PixTrackConfig,
+        mode: Mode,
+    ) -> Result<(TemplateRenderer, Vec<Point3<f64>>)> {
         Ok(match cfg.template {
             Template::Nerf => {
-                let (grid, points) = self.nerf(object)?;
-                (TemplateRenderer::Nerf(BakedGridRenderer::new(grid, &points, 8)), points)
+                let (grid, points, scale) = self.nerf(object)?;
+                let scale = if cfg.nerf_scale.applies(mode) { scale } else { 1.0 };
+                (
+                    TemplateRenderer::Nerf(BakedGridRenderer::new(grid, &points, 8).with_scale(scale)),
+                    points,
+                )
             }
             Template::Mesh => {
                 let mesh = load_mesh_y(&self.models_dir, object, &self.frames)?;

@@ -3,6 +3,8 @@
 //! - `train --views DIR --out DIR`: hash-grid training, bake, surface points, asset (see `tracker::nerf::asset`).
 //! - `eval --asset DIR --views DIR`: PSNR / SSIM / mask IoU / depth error (median, p90, mm) for the hash grid and
 //!   the baked grid, into the asset's manifest and into `results/nerf.md`.
+//! - `calibrate --asset DIR --views DIR`: the asset's scale from RGB refinement at the GT of calibration views
+//!   (`harness::calibrate`), into its manifest.
 //! - `bench`: training time to a PSNR target on the synthetic box, and baked crop render times.
 
 use anyhow::{bail, Context, Result};
@@ -27,6 +29,9 @@ enum Sub {
     Train(TrainArgs),
     /// Evaluate an asset on held-out views; writes the metrics into its manifest and into results/nerf.md.
     Eval(EvalArgs),
+    /// Calibrate the asset's scale: RGB refinement from the GT of calibration views (mesh renders at the working
+    /// distance) should not sit nearer or farther along the ray; writes `scale` into its manifest.
+    Calibrate(CalibrateArgs),
     /// Benchmarks: training time to a quality target (synthetic box) and baked render time of a crop.
     Bench(BenchArgs),
     /// Re-bake an asset's grid from its hash-grid NeRF with the current baking code (keeps the points).
@@ -112,6 +117,23 @@ struct EvalArgs {
 }
 
 #[derive(clap::Args)]
+struct CalibrateArgs {
+    /// Asset folder written by `pixtrack nerf train`.
+    #[arg(long)]
+    asset: PathBuf,
+    /// Calibration views: `python -m render_scripts.views --split calib` (mesh renders at the YCB-Video camera and
+    /// the twins' distance; `make views` writes them to work/objects/OBJ/views_calib).
+    #[arg(long)]
+    views: PathBuf,
+    /// Scale corrections before the last measurement (each divides the scale by 1 + the measured bias).
+    #[arg(long, default_value_t = 2)]
+    updates: usize,
+    /// Use at most this many views (evenly spaced), 0 = all.
+    #[arg(long, default_value_t = 0)]
+    max_views: usize,
+}
+
+#[derive(clap::Args)]
 struct BenchArgs {
     /// Also time baked renders of this asset (with its held-out views when `--views` is given).
     #[arg(long)]
@@ -132,6 +154,7 @@ pub fn run(args: Args) -> Result<()> {
     match args.command {
         Sub::Train(a) => train(a),
         Sub::Eval(a) => eval(a),
+        Sub::Calibrate(a) => calibrate(a),
         Sub::Bench(a) => bench(a),
         Sub::Rebake(a) => rebake(a),
         Sub::Points(a) => repoint(a),
@@ -328,6 +351,7 @@ fn train(a: TrainArgs) -> Result<()> {
                 "train_cpu_s": train_cpu_s,
                 "train_load_avg": [load_train0, load_train1],
             }),
+            scale: 1.0,
         },
         model,
         baked,
@@ -390,6 +414,38 @@ impl Scores {
             "render_ms_median": metrics::quantile(&self.ms, 0.5),
         })
     }
+}
+
+fn calibrate(a: CalibrateArgs) -> Result<()> {
+    let bar = ProgressBar::new(0);
+    bar.set_style(
+        ProgressStyle::with_template("calibrate {bar:30} {pos}/{len} views refined ({elapsed})")
+            .expect("valid progress template"),
+    );
+    let cal = harness::calibrate::calibrate_scale(&a.asset, &a.views, a.updates, a.max_views, &mut |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    })?;
+    bar.finish_and_clear();
+    for (i, r) in cal.rounds.iter().enumerate() {
+        println!(
+            "round {i}: scale {:.6}: along the ray {:+.4} % of the distance (median of {} views, {} failed), \
+             median Δt {:.3} mm, Δr {:.3}°",
+            r.scale,
+            r.along_ray_pct,
+            r.views - r.failed,
+            r.failed,
+            r.translation_mm,
+            r.rotation_deg
+        );
+    }
+    println!(
+        "{}: scale {:.6} -> {}",
+        a.asset.display(),
+        cal.scale,
+        a.asset.join("manifest.json").display()
+    );
+    Ok(())
 }
 
 fn eval(a: EvalArgs) -> Result<()> {

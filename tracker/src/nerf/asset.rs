@@ -60,6 +60,29 @@ pub struct Manifest {
     /// Evaluation metrics (filled by `pixtrack nerf eval`), free-form JSON.
     #[serde(default)]
     pub eval: serde_json::Value,
+    /// Size factor the tracker applies to the NeRF's object (about the object origin; its points and renders),
+    /// set by `pixtrack nerf calibrate` so that refinement from the GT of the asset's held-out views has no bias
+    /// along the viewing ray in RGB. 1 (the default, and what older manifests read as) = as trained. The grid,
+    /// the points file and `pixtrack nerf eval` stay at the trained scale.
+    #[serde(default = "unit_scale")]
+    pub scale: f64,
+}
+
+fn unit_scale() -> f64 {
+    1.0
+}
+
+impl Manifest {
+    /// Writes `dir/manifest.json` through a temporary file and a rename, so that a crash leaves the old manifest
+    /// or the new one, never half of one.
+    pub fn save(&self, dir: &Path) -> Result<(), NerfError> {
+        let path = dir.join("manifest.json");
+        let tmp = dir.join("manifest.json.tmp");
+        let text =
+            serde_json::to_string_pretty(self).map_err(|e| NerfError::corrupt(&path, "manifest", e.to_string()))?;
+        std::fs::write(&tmp, text + "\n").map_err(|e| NerfError::io(&tmp, e))?;
+        std::fs::rename(&tmp, &path).map_err(|e| NerfError::io(&path, e))
+    }
 }
 
 /// Everything the tracker needs about one object.
@@ -215,10 +238,7 @@ impl ObjectAsset {
 
     /// Rewrites only `manifest.json` (e.g. after evaluation).
     pub fn save_manifest(&self, dir: &Path) -> Result<(), NerfError> {
-        let path = dir.join("manifest.json");
-        let text = serde_json::to_string_pretty(&self.manifest)
-            .map_err(|e| NerfError::corrupt(&path, "manifest", e.to_string()))?;
-        std::fs::write(&path, text + "\n").map_err(|e| NerfError::io(&path, e))
+        self.manifest.save(dir)
     }
 
     /// Reads the asset from `dir`.
@@ -230,6 +250,16 @@ impl ObjectAsset {
         check_version(&mpath, field_of(&mpath, &raw, "format_version")?)?;
         let manifest: Manifest =
             serde_json::from_value(raw).map_err(|e| NerfError::corrupt(&mpath, "manifest", e.to_string()))?;
+        if !(manifest.scale.is_finite() && (0.5..=2.0).contains(&manifest.scale)) {
+            return Err(NerfError::corrupt(
+                &mpath,
+                "scale",
+                format!(
+                    "{} is not a size factor between 0.5 and 2 (1 = as trained)",
+                    manifest.scale
+                ),
+            ));
+        }
 
         let hpath = dir.join("hashgrid.bin");
         let hb = blob::read(&hpath, "hashgrid")?;
@@ -327,6 +357,7 @@ pub(crate) mod tests {
             points_config: PointsConfig::default(),
             train_report: report.clone(),
             eval: serde_json::json!({"note": "test"}),
+            scale: 1.0,
         }
     }
 
@@ -480,5 +511,34 @@ pub(crate) mod tests {
             ObjectAsset::load(&dir.path().join("nope")),
             Err(NerfError::Io { .. })
         ));
+    }
+
+    #[test]
+    fn scale_defaults_to_one_and_is_checked() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut a = tiny_asset();
+        a.manifest.scale = 1.0012;
+        a.save(dir.path()).unwrap();
+        assert_eq!(ObjectAsset::load(dir.path()).unwrap().manifest.scale, 1.0012);
+        // a manifest written before the field existed reads as scale 1
+        let mpath = dir.path().join("manifest.json");
+        let mut raw: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&mpath).unwrap()).unwrap();
+        raw.as_object_mut().unwrap().remove("scale");
+        std::fs::write(&mpath, raw.to_string()).unwrap();
+        assert_eq!(ObjectAsset::load(dir.path()).unwrap().manifest.scale, 1.0);
+        // an implausible one is refused, naming the file and the field
+        for bad in [0.0, -1.0, 3.0] {
+            raw["scale"] = serde_json::json!(bad);
+            std::fs::write(&mpath, raw.to_string()).unwrap();
+            let err = ObjectAsset::load(dir.path()).unwrap_err();
+            assert!(
+                matches!(&err, NerfError::Corrupt { field, .. } if field == "scale"),
+                "{err}"
+            );
+            assert!(err.to_string().contains("manifest.json"), "{err}");
+        }
+        // the manifest is replaced whole: no temporary file is left behind
+        a.save_manifest(dir.path()).unwrap();
+        assert!(!dir.path().join("manifest.json.tmp").exists());
     }
 }

@@ -340,7 +340,7 @@ pub fn composite(g: &BakedGrid, ray: &Ray, p: &MarchParams) -> ([f32; 3], f32, f
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::nerf::bake::quantize_s;
     use crate::nerf::field::UnitCube;
@@ -351,7 +351,7 @@ mod tests {
 
     /// A grid holding a sphere of radius 0.3 (unit coordinates) around the cube centre with a soft surface and
     /// a colour pattern: bricks in every coarse cell that a vertex with non-negligible density touches.
-    fn sphere_grid(res: usize, brick: usize) -> BakedGrid {
+    pub(crate) fn sphere_grid(res: usize, brick: usize) -> BakedGrid {
         let fine = (res * brick) as f32;
         let s1 = brick + 1;
         let mut g = BakedGrid {
