@@ -135,7 +135,7 @@ pub fn settle_scale(
     for round in 0..=updates {
         let r = measure(scale)?;
         let b = r.along_ray_pct / 100.0;
-        if !(b.abs() <= MAX_BIAS) || r.failed * 2 > r.views {
+        if b.is_nan() || b.abs() > MAX_BIAS || r.failed * 2 > r.views {
             return Err(HarnessError::Config(format!(
                 "{what}: refinement from the GT is {:+.2} % along the ray ({} of {} views failed); expected within \
                  ±{} %: are these views of this object at its real size?",
