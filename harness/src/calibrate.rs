@@ -287,4 +287,155 @@ mod tests {
         };
         assert!(settle_scale(1.0, 1, "v", &mut failing).is_err());
     }
+
+    /// Writes `views` as a calibration views folder of object `object` (colour and mask PNGs, no depth).
+    fn write_views(dir: &Path, object: &str, views: &[tracker::nerf::TrainView]) {
+        for sub in ["rgb", "mask"] {
+            std::fs::create_dir_all(dir.join(sub)).unwrap();
+        }
+        let v0 = &views[0];
+        let (w, h) = (v0.k.width, v0.k.height);
+        let mut frames = Vec::new();
+        for (i, v) in views.iter().enumerate() {
+            image::RgbImage::from_raw(w, h, v.rgb.clone())
+                .unwrap()
+                .save(dir.join(format!("rgb/{i:06}.png")))
+                .unwrap();
+            image::GrayImage::from_raw(w, h, v.mask.clone())
+                .unwrap()
+                .save(dir.join(format!("mask/{i:06}.png")))
+                .unwrap();
+            let c2w = v.t_cam_obj.inverse().to_homogeneous()
+                * nalgebra::Matrix4::from_diagonal(&[1.0, -1.0, -1.0, 1.0].into());
+            let c2w: Vec<Vec<f64>> = (0..4).map(|a| (0..4).map(|b| c2w[(a, b)]).collect()).collect();
+            let k = &v.k;
+            frames.push(serde_json::json!({
+                "file_path": format!("rgb/{i:06}.png"),
+                "mask_file_path": format!("mask/{i:06}.png"),
+                "transform_matrix": c2w,
+                "K": [[k.fx, 0.0, k.cx], [0.0, k.fy, k.cy], [0.0, 0.0, 1.0]],
+                "T_cam_obj": geometry::pose_to_rows(&v.t_cam_obj),
+            }));
+        }
+        let half = tracker::nerf::synthetic::HALF;
+        let k = &v0.k;
+        let meta = serde_json::json!({
+            "object": object, "model_frame": "Y", "renderer": "analytic", "split": "test",
+            "fl_x": k.fx, "fl_y": k.fy, "cx": k.cx + 0.5, "cy": k.cy + 0.5, "w": w, "h": h,
+            "background": [0, 0, 0], "aabb_obj": [half.map(|x| -x), half], "frames": frames,
+        });
+        std::fs::write(dir.join("transforms.json"), meta.to_string()).unwrap();
+    }
+
+    /// The whole command on a NeRF of the synthetic box trained here (about 20 s in the dev profile): views of
+    /// the analytic box at 3× the training distance, two corrections, the manifest rewritten.
+    #[test]
+    fn calibrates_a_trained_box_asset_end_to_end() {
+        use tracker::nerf::{synthetic, train, BakeConfig, BakedGrid, Manifest, PointsConfig, TrainConfig};
+        let train_views = synthetic::views(32, 64, 0.35, 0.0);
+        let half = synthetic::HALF;
+        let cfg = TrainConfig {
+            hash: tracker::nerf::hash::HashConfig {
+                levels: 8,
+                features: 2,
+                log2_table: 14,
+                base_res: 8,
+                max_res: 128,
+            },
+            hidden: vec![32],
+            steps: 400,
+            rays_per_step: 1024,
+            lr: 2e-2,
+            march: tracker::nerf::MarchParams {
+                step: 1.0 / 128.0,
+                ..Default::default()
+            },
+            occ_res: 32,
+            occ_warmup: 100,
+            ..TrainConfig::default()
+        };
+        let (model, report) = train(&train_views, half.map(|h| -h), half, &cfg, &mut |_| {}).unwrap();
+        let bake = BakeConfig {
+            brick: 4,
+            ..BakeConfig::default()
+        };
+        let baked = BakedGrid::bake(&model, &bake);
+        let pcfg = PointsConfig {
+            n_points: 400,
+            ..PointsConfig::default()
+        };
+        let points = tracker::nerf::points::select_points(&baked, &train_views, &pcfg);
+        let root = tempfile::tempdir().unwrap();
+        let adir = root.path().join("test_box");
+        let asset = ObjectAsset {
+            manifest: Manifest {
+                format_version: tracker::nerf::FORMAT_VERSION,
+                object: "test_box".into(),
+                mesh_sha256: String::new(),
+                aabb_min: half.map(|h| -h),
+                aabb_max: half,
+                diameter_m: points.diameter(),
+                cube: model.cube,
+                train_config: cfg,
+                bake_config: bake,
+                points_config: pcfg,
+                train_report: report,
+                eval: serde_json::json!({"note": "test"}),
+                scale: 1.0,
+            },
+            model,
+            baked,
+            points,
+        };
+        asset.save(&adir).unwrap();
+        // 12 views 1.05 m away (3× the training distance) with 3× the training views' focal length, so the box
+        // covers as many pixels as in training (about 35 px)
+        let k = geometry::Intrinsics {
+            fx: 3.0 * 1.9 * 64.0,
+            fy: 3.0 * 1.95 * 64.0,
+            cx: 38.6,
+            cy: 41.2,
+            width: 80,
+            height: 80,
+        };
+        let far: Vec<_> = (0..12)
+            .map(|i| {
+                let y = 1.0 - 2.0 * (i as f64 + 0.9) / 12.0;
+                let (r, phi) = ((1.0 - y * y).sqrt(), 2.4 * i as f64 + 0.3);
+                let c = [1.05 * r * phi.cos(), 1.05 * y, 1.05 * r * phi.sin()];
+                synthetic::render_view(&k, &synthetic::look_at(c))
+            })
+            .collect();
+        let vdir = root.path().join("views_calib");
+        write_views(&vdir, "test_box", &far);
+        let mut calls = 0;
+        let cal = calibrate_scale(&adir, &vdir, 2, 0, &mut |done, total| {
+            calls += 1;
+            assert!(done <= total && total == 36, "{done}/{total}");
+        })
+        .unwrap();
+        assert_eq!(calls, 36, "one progress call per refined view and round");
+        assert_eq!(cal.rounds.len(), 3);
+        let (first, last) = (&cal.rounds[0], &cal.rounds[2]);
+        eprintln!("box calibration: {:?}", cal.rounds);
+        assert!(first.failed == 0 && last.failed == 0, "{:?}", cal.rounds);
+        assert!(
+            last.along_ray_pct.abs() <= first.along_ray_pct.abs().max(0.005) && last.along_ray_pct.abs() < 0.02,
+            "the bias along the ray is not removed: {:?}",
+            cal.rounds
+        );
+        assert!((cal.scale - 1.0).abs() < 0.01 && cal.scale == last.scale);
+        // written into the manifest, with the rounds
+        let back = ObjectAsset::load(&adir).unwrap().manifest;
+        assert_eq!(back.scale, cal.scale);
+        assert_eq!(back.eval["calibration"]["rounds"].as_array().unwrap().len(), 3);
+        assert_eq!(back.eval["note"], "test", "the other metrics are kept");
+        // views of another object are refused, naming the file and field
+        let other = root.path().join("views_other");
+        write_views(&other, "another_box", &far[..2]);
+        let err = calibrate_scale(&adir, &other, 1, 0, &mut |_, _| {})
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("transforms.json") && err.contains("`object`"), "{err}");
+    }
 }
