@@ -261,6 +261,14 @@ impl PixTrackMethod {
         })?;
         // checked at load: finite, 0.5–2
         let scale = asset.manifest.scale;
+        if self.cfg.nerf_scale != NerfScale::Off && asset.manifest.eval.get("calibration").is_none() {
+            tracing::warn!(
+                "{}: no calibration record (`eval.calibration`), so its scale {scale} is used as it is (an \
+                 uncalibrated NeRF puts the object up to 0.1 % of its distance too near in RGB); calibrate it with \
+                 `make nerf-calib OBJ={object}`",
+                dir.join("manifest.json").display()
+            );
+        }
         let points: Vec<Point3<f64>> = asset
             .points
             .points
