@@ -120,7 +120,6 @@ fn similarity(a: &Grey, b: &Grey, use_px: &[bool]) -> [f64; 6] {
 /// `views VIEWS_DIR OBJECT N [ASSETS] [YCB_ROOT]`: refine from the GT of the first N views of a views folder (the
 /// NeRF's own kind of data: same renderer, same lighting) and print the median pose error per template and mode.
 fn views(a: &[String]) -> anyhow::Result<()> {
-    use datasets::sequence::{Frame, FrameObject};
     let dir = PathBuf::from(&a[0]);
     let object = &a[1];
     let n: usize = a[2].parse()?;
@@ -150,23 +149,8 @@ fn views(a: &[String]) -> anyhow::Result<()> {
             // that is large against the spread
             let (mut obj_w, mut obj_t) = (Vec::new(), Vec::new());
             for i in 0..n.min(set.len()) {
-                let img = set.load(i)?;
                 let gt = set.pose(i);
-                let frame = Frame {
-                    video: "views".into(),
-                    frame: i as u32,
-                    color: img.rgb,
-                    depth: img.depth,
-                    label: None,
-                    intrinsics: set.intrinsics(i),
-                    depth_factor: 1.0,
-                    objects: vec![FrameObject {
-                        class_id: 1,
-                        name: None,
-                        t_cam_obj: gt,
-                    }],
-                    model_frame: datasets::models::ModelFrame::Y,
-                };
+                let frame = set.frame(i)?;
                 let q = tracker.query(&frame);
                 let r = tracker.refine_from(&q, &gt)?;
                 dr.push(harness::metrics::rotation_error_deg(&r.pose, &gt));

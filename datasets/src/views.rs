@@ -239,6 +239,29 @@ impl ViewSet {
     }
 }
 
+impl ViewSet {
+    /// View `i` as a one-object tracking frame: video `views`, frame number `i`, the object as class 1 at the view's
+    /// pose (model frame Y), with the view's colour, mask as label and depth (when it has one; depth factor 1).
+    pub fn frame(&self, i: usize) -> Result<crate::sequence::Frame> {
+        let img = self.load(i)?;
+        Ok(crate::sequence::Frame {
+            video: "views".into(),
+            frame: i as u32,
+            color: img.rgb,
+            depth: img.depth,
+            label: Some(img.mask),
+            intrinsics: self.intrinsics(i),
+            depth_factor: 1.0,
+            objects: vec![crate::sequence::FrameObject {
+                class_id: 1,
+                name: Some(self.meta.object.clone()),
+                t_cam_obj: self.pose(i),
+            }],
+            model_frame: crate::models::ModelFrame::Y,
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -11,7 +11,6 @@
 
 use std::path::Path;
 
-use datasets::sequence::{Frame, FrameObject};
 use datasets::views::ViewSet;
 use geometry::Pose;
 use nalgebra::Point3;
@@ -82,23 +81,8 @@ fn measure(
     let tracker = PixTrack::new(TemplateRenderer::Nerf(renderer), points.to_vec(), cfg, Mode::Rgb);
     let (mut along, mut dt, mut dr, mut failed) = (Vec::new(), Vec::new(), Vec::new(), 0);
     for &i in idx {
-        let img = set.load(i).map_err(|e| HarnessError::Config(e.to_string()))?;
+        let frame = set.frame(i)?;
         let gt: Pose = set.pose(i);
-        let frame = Frame {
-            video: "calibration".into(),
-            frame: i as u32,
-            color: img.rgb,
-            depth: None,
-            label: None,
-            intrinsics: set.intrinsics(i),
-            depth_factor: 1.0,
-            objects: vec![FrameObject {
-                class_id: 1,
-                name: None,
-                t_cam_obj: gt,
-            }],
-            model_frame: datasets::models::ModelFrame::Y,
-        };
         let q = tracker.query(&frame);
         match tracker.refine_from(&q, &gt) {
             Ok(r) => {
@@ -164,7 +148,7 @@ pub fn calibrate_scale(
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Calibration> {
     let asset = ObjectAsset::load(asset_dir).map_err(|e| HarnessError::Config(e.to_string()))?;
-    let set = ViewSet::open(views_dir).map_err(|e| HarnessError::Config(e.to_string()))?;
+    let set = ViewSet::open(views_dir)?;
     if set.meta.object != asset.manifest.object {
         return Err(HarnessError::Config(format!(
             "{}: field `object` is {}, the asset is of {}",
@@ -191,12 +175,7 @@ pub fn calibrate_scale(
     if idx.is_empty() {
         return Err(HarnessError::Config(format!("{}: no views", views_dir.display())));
     }
-    let points: Vec<Point3<f64>> = asset
-        .points
-        .points
-        .iter()
-        .map(|p| Point3::new(p[0], p[1], p[2]))
-        .collect();
+    let points = asset.points.points_f64();
     let mut manifest = asset.manifest.clone();
     // kept until the process ends (the tracker's template borrows it for 'static)
     let grid: &'static tracker::nerf::BakedGrid = Box::leak(Box::new(asset.baked));
@@ -334,26 +313,7 @@ mod tests {
         use tracker::nerf::{synthetic, train, BakeConfig, BakedGrid, Manifest, PointsConfig, TrainConfig};
         let train_views = synthetic::views(32, 64, 0.35, 0.0);
         let half = synthetic::HALF;
-        let cfg = TrainConfig {
-            hash: tracker::nerf::hash::HashConfig {
-                levels: 8,
-                features: 2,
-                log2_table: 14,
-                base_res: 8,
-                max_res: 128,
-            },
-            hidden: vec![32],
-            steps: 400,
-            rays_per_step: 1024,
-            lr: 2e-2,
-            march: tracker::nerf::MarchParams {
-                step: 1.0 / 128.0,
-                ..Default::default()
-            },
-            occ_res: 32,
-            occ_warmup: 100,
-            ..TrainConfig::default()
-        };
+        let cfg = TrainConfig::tiny();
         let (model, report) = train(&train_views, half.map(|h| -h), half, &cfg, &mut |_| {}).unwrap();
         let bake = BakeConfig {
             brick: 4,

@@ -269,12 +269,7 @@ impl PixTrackMethod {
                 dir.join("manifest.json").display()
             );
         }
-        let points: Vec<Point3<f64>> = asset
-            .points
-            .points
-            .iter()
-            .map(|p| Point3::new(p[0], p[1], p[2]))
-            .collect();
+        let points = asset.points.points_f64();
         // kept for the whole run: one grid per object, shared by its tracks
         let grid: &'static tracker::nerf::BakedGrid = Box::leak(Box::new(asset.baked));
         loaded.insert(object.to_string(), (grid, points.clone(), scale));

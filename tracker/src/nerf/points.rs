@@ -84,6 +84,14 @@ pub struct ObjectPoints {
 }
 
 impl ObjectPoints {
+    /// The points as `nalgebra` points (object frame, metres).
+    pub fn points_f64(&self) -> Vec<nalgebra::Point3<f64>> {
+        self.points
+            .iter()
+            .map(|p| nalgebra::Point3::new(p[0], p[1], p[2]))
+            .collect()
+    }
+
     /// The largest distance between two points, metres (0 for fewer than two).
     pub fn diameter(&self) -> f64 {
         let p = &self.points;

@@ -80,6 +80,33 @@ pub struct TrainConfig {
     pub seed: u64,
 }
 
+impl TrainConfig {
+    /// A small configuration for tests and smoke runs: the synthetic box (`super::synthetic`, 64-px views) trains
+    /// to about 25 dB held-out PSNR in about 20 s in the dev profile on 2 cores.
+    pub fn tiny() -> Self {
+        TrainConfig {
+            hash: HashConfig {
+                levels: 8,
+                features: 2,
+                log2_table: 14,
+                base_res: 8,
+                max_res: 128,
+            },
+            hidden: vec![32],
+            steps: 400,
+            rays_per_step: 1024,
+            lr: 2e-2,
+            march: MarchParams {
+                step: 1.0 / 128.0,
+                ..MarchParams::default()
+            },
+            occ_res: 32,
+            occ_warmup: 100,
+            ..TrainConfig::default()
+        }
+    }
+}
+
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
@@ -466,26 +493,7 @@ mod tests {
 
     /// A small configuration sized for the test suite (dev profile, shared cores).
     pub(crate) fn tiny_config() -> TrainConfig {
-        TrainConfig {
-            hash: HashConfig {
-                levels: 8,
-                features: 2,
-                log2_table: 14,
-                base_res: 8,
-                max_res: 128,
-            },
-            hidden: vec![32],
-            steps: 400,
-            rays_per_step: 1024,
-            lr: 2e-2,
-            march: MarchParams {
-                step: 1.0 / 128.0,
-                ..MarchParams::default()
-            },
-            occ_res: 32,
-            occ_warmup: 100,
-            ..TrainConfig::default()
-        }
+        TrainConfig::tiny()
     }
 
     /// Trains the tiny box scene (used by several tests; about 20 s in the dev profile on 2 cores).
