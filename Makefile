@@ -278,9 +278,11 @@ baselines: build-release setup-venv ## pixtrack, keyframes, icp, pnp, hold on th
 # --- end baselines targets ---
 # --- basin targets ---
 # Basin of convergence of single-frame refinement (issue 5): real frames of ../shared/ycb/real/0050 (NeRF and mesh
-# templates, 1 cm / 3°, 2 cm / 5°, 5 cm / 10°) and one rendered twin frame per paper object -> results/basin.md.
-# A measurement, not a test (about 20 min on 2 shared cores with 30 trials per real case). BASIN_ARGS go to
-# `pixtrack basin` (e.g. --trials 100 --templates nerf).
+# templates, 1 cm / 3°, 2 cm / 5°, 5 cm / 10°) and five rendered twin frames per paper object -> results/basin.md.
+# A measurement, not a test (about 4 min on 2 cores with 30 trials per real case, once its inputs exist). BASIN_ARGS
+# go to `pixtrack basin` (e.g. --trials 100 --templates nerf). Its inputs are made first where missing
+# (`basin-inputs`): the paper objects' NeRF assets (`make nerf`, about 3 min each) and the twin check's frames only
+# (BASIN_TWIN_FRAMES of BASIN_TWIN_VIDEOS, not whole videos).
 BASIN_ARGS ?= --trials 30
 
 # The twin check's frames (pixtrack basin's --twin-tracks / --twin-frames defaults) and where its variants go.
@@ -288,16 +290,20 @@ BASIN_TWIN_VIDEOS ?= 0049 0050 0051
 BASIN_TWIN_FRAMES ?= 100,200,300,400,500
 BASIN_VARIANTS    ?= work/twin_variants
 
-.PHONY: basin basin-variants
+.PHONY: basin basin-inputs basin-variants
 
-basin: build-release ## basin of convergence on the real 0050 frames and the twins -> results/basin.md
-	@[ -n "$(YCB_ROOT)" ] || { echo "basin: no YCB data (set YCB_ROOT)"; exit 1; }
+basin-inputs: build-release setup-venv ## what the basin targets read, made where missing: the paper objects' NeRF assets, the twin check's frames
+	@[ -n "$(YCB_ROOT)" ] || { echo "basin-inputs: no YCB data (set YCB_ROOT)"; exit 1; }
+	@for o in $(PAPER_OBJECTS); do [ -f work/objects/$$o/manifest.json ] || $(MAKE) nerf OBJ=$$o || exit 1; done
+	@for v in $(BASIN_TWIN_VIDEOS); do \
+	  $(PY) -m render_scripts.twin --video $$v --frames $(BASIN_TWIN_FRAMES) --out $(TWIN_OUT) $(RS_ROOT_ARG) --quiet || exit 1; \
+	done
+
+basin: basin-inputs ## basin of convergence on the real 0050 frames and the twins -> results/basin.md
 	$(PIXTRACK) basin --ycb-root $(YCB_ROOT) --twin $(TWIN_OUT) $(BASIN_ARGS)
 
-basin-variants: build-release setup-venv ## the twin check again on the same frames without shading, then without sensor noise too -> results/basin_variants.md
-	@[ -n "$(YCB_ROOT)" ] || { echo "basin-variants: no YCB data (set YCB_ROOT)"; exit 1; }
+basin-variants: basin-inputs ## the twin check again on the same frames without shading, then without sensor noise too -> results/basin_variants.md
 	@for v in $(BASIN_TWIN_VIDEOS); do \
-	  $(PY) -m render_scripts.twin --video $$v --frames $(BASIN_TWIN_FRAMES) --out $(TWIN_OUT) $(RS_ROOT_ARG) --quiet && \
 	  $(PY) -m render_scripts.twin --video $$v --frames $(BASIN_TWIN_FRAMES) --out $(BASIN_VARIANTS)/ambient \
 	    --lighting ambient $(RS_ROOT_ARG) --quiet && \
 	  $(PY) -m render_scripts.twin --video $$v --frames $(BASIN_TWIN_FRAMES) --out $(BASIN_VARIANTS)/ambient_clean \
@@ -308,10 +314,8 @@ basin-variants: build-release setup-venv ## the twin check again on the same fra
 	  --out results/basin_variants.md --trials-csv $(RUNS)/basin_variants/trials.csv
 
 .PHONY: basin-sensor
-basin-sensor: build-release setup-venv ## the twin check again with the twins' depth noise taken apart: no incidence term, then no noise at all (dropouts kept) -> results/basin_sensor.md
-	@[ -n "$(YCB_ROOT)" ] || { echo "basin-sensor: no YCB data (set YCB_ROOT)"; exit 1; }
+basin-sensor: basin-inputs ## the twin check again with the twins' depth noise taken apart: no incidence term, then no noise at all (dropouts kept) -> results/basin_sensor.md
 	@for v in $(BASIN_TWIN_VIDEOS); do \
-	  $(PY) -m render_scripts.twin --video $$v --frames $(BASIN_TWIN_FRAMES) --out $(TWIN_OUT) $(RS_ROOT_ARG) --quiet && \
 	  $(PY) -m render_scripts.twin --video $$v --frames $(BASIN_TWIN_FRAMES) --out $(BASIN_VARIANTS)/noangle \
 	    --sensor '{"sigma_angle_m": 0}' $(RS_ROOT_ARG) --quiet && \
 	  $(PY) -m render_scripts.twin --video $$v --frames $(BASIN_TWIN_FRAMES) --out $(BASIN_VARIANTS)/nonoise_drops \
