@@ -143,12 +143,17 @@ pub fn run_eval<M: Method>(cfg: &EvalConfig, method: &M, progress: &dyn Progress
             as u32
             + 1;
         let seq = YcbVideoSequence::open(&cfg.dataset, &job.video)?;
-        let mut numbers: Vec<u32> = seq
-            .frame_numbers()
-            .iter()
-            .copied()
-            .filter(|n| cfg.frames.is_none_or(|(a, b)| *n >= a && *n <= b))
-            .collect();
+        let video_dir = cfg.dataset.join("data").join(&job.video);
+        let (mut numbers, missing) = track_frames(seq.frame_numbers(), cfg.frames, &video_dir.display().to_string())?;
+        if missing > 0 {
+            tracing::warn!(
+                "{}: {missing} frames missing between its first and last selected frame ({}–{}); the track jumps \
+                 across them (render them, e.g. `make twin`, or choose a range without gaps)",
+                video_dir.display(),
+                numbers[0],
+                numbers[numbers.len() - 1]
+            );
+        }
         // resume: continue after the last written frame, from the state the protocol had there
         let mut start: Option<Pose> = None;
         if let Some(prev) = last.get(&(job.video.clone(), job.object.clone())) {
@@ -192,6 +197,30 @@ pub fn run_eval<M: Method>(cfg: &EvalConfig, method: &M, progress: &dyn Progress
     Ok(scored)
 }
 
+/// The frames of one track: the video's frame numbers (sorted) within `range` (inclusive), and how many numbers are
+/// missing between the first and the last of them. None in the range is an error naming the folder (`what`) and
+/// the frames it holds; gaps (frames not rendered, or a sparse sample such as the real frames of
+/// `../shared/ycb/real`) are the caller's to warn about: a tracker jumps across them.
+pub fn track_frames(numbers: &[u32], range: Option<(u32, u32)>, what: &str) -> Result<(Vec<u32>, u32)> {
+    let selected: Vec<u32> = numbers
+        .iter()
+        .copied()
+        .filter(|n| range.is_none_or(|(a, b)| *n >= a && *n <= b))
+        .collect();
+    if selected.is_empty() {
+        let (a, b) = range.unwrap_or((0, u32::MAX));
+        return Err(HarnessError::Config(match (numbers.first(), numbers.last()) {
+            (Some(f), Some(l)) => format!(
+                "{what}: no frame in --frames {a}:{b} (it holds {} frames, numbered {f}–{l})",
+                numbers.len()
+            ),
+            _ => format!("{what}: no frames"),
+        }));
+    }
+    let missing = selected.windows(2).map(|w| w[1] - w[0] - 1).sum();
+    Ok((selected, missing))
+}
+
 /// Frame `n` of `seq` (depth dropped in RGB mode) with the ground truth of class `class_id`.
 pub fn load(seq: &YcbVideoSequence, n: u32, class_id: u32, mode: Mode) -> Result<(u32, Frame, Pose)> {
     let mut f = seq.frame(n)?;
@@ -210,4 +239,26 @@ pub fn load(seq: &YcbVideoSequence, n: u32, class_id: u32, mode: Mode) -> Result
             ))
         })?;
     Ok((n, f, gt))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::track_frames;
+
+    #[test]
+    fn a_track_takes_the_frames_in_its_range_counts_the_gaps_and_refuses_an_empty_one() {
+        let all: Vec<u32> = (1..=10).collect();
+        assert_eq!(track_frames(&all, Some((3, 5)), "v").unwrap(), (vec![3, 4, 5], 0));
+        assert_eq!(track_frames(&all, None, "v").unwrap().0.len(), 10);
+        // a range past the video's end is clipped, not an error
+        assert_eq!(track_frames(&all, Some((9, 600)), "v").unwrap(), (vec![9, 10], 0));
+        // a twin with only the basin's frames rendered: a 1:600 track would jump 99 frames at a time
+        let sparse = [100, 200, 300, 400, 500];
+        assert_eq!(track_frames(&sparse, Some((1, 600)), "v").unwrap(), (sparse.to_vec(), 4 * 99));
+        let e = track_frames(&sparse, Some((1, 3)), "work/twin/data/0050").unwrap_err().to_string();
+        assert!(
+            e.contains("work/twin/data/0050") && e.contains("1:3") && e.contains("5 frames") && e.contains("100–500"),
+            "{e}"
+        );
+    }
 }
