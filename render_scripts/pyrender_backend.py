@@ -130,6 +130,14 @@ class PyrenderRenderer:
         self.scene = pyrender.Scene(bg_color=[0.0, 0.0, 0.0, 0.0], ambient_light=[0.0, 0.0, 0.0])
         self.renderer = pyrender.OffscreenRenderer(self.width, self.height)
         self.renderer._renderer._program_cache = _OneContextProgramCache()  # see the class doc
+        # Draw order. pyrender sorts opaque meshes by their node's distance to the camera and leaves ties in the
+        # order of a Python set, i.e. of memory addresses. Meshes that share a pose (a twin's table and wall) then
+        # drew in an order that changed from run to run, and the pixels of their seam, at equal depth under
+        # GL_LESS, took either surface's colour and normal (found as a single-pixel difference between two renders
+        # of twin 0056 frame 18, which the sensor model's incidence term turned into a dropout or not). Ties now
+        # go by the order the meshes were added: the first added wins an equal-depth pixel.
+        self._draw_rank: dict = {}
+        self.renderer._renderer._sorted_mesh_nodes = self._sorted_mesh_nodes
         self.nodes: list = []           # textured mesh nodes, in add order
         self.normal_nodes: list = []    # their normal-colour twins (hidden except in pass 2)
         self.labels: list[int] = []
@@ -153,12 +161,22 @@ class PyrenderRenderer:
         nnode = self.scene.add(_normal_mesh(mesh, np.eye(3) if R_world_mesh is None else R_world_mesh),
                                pose=np.eye(4))
         nnode.mesh.is_visible = False
+        self._draw_rank[node] = len(self._draw_rank)
+        self._draw_rank[nnode] = len(self._draw_rank)
         self.nodes.append(node)
         self.normal_nodes.append(nnode)
         self.labels.append(int(label))
         self.poses.append(np.eye(4))
         self.visible.append(True)
         return len(self.nodes) - 1
+
+    def _sorted_mesh_nodes(self, scene):
+        """pyrender's draw order (opaque before transparent, far to near), ties broken by add order."""
+        cam = scene.get_pose(scene.main_camera_node)[:3, 3]
+        rank = self._draw_rank
+        return sorted(scene.mesh_nodes, key=lambda n: (bool(n.mesh.is_transparent),
+                                                      -float(np.linalg.norm(scene.get_pose(n)[:3, 3] - cam)),
+                                                      rank.get(n, len(rank))))
 
     def set_pose(self, i: int, T_cam_obj: np.ndarray) -> None:
         # pyrender world = OpenGL camera frame: p_gl = CV_TO_GL @ T_cam_obj @ p_obj

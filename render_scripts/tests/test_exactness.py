@@ -240,3 +240,30 @@ def test_renderers_agree_on_lit_colour():
         assert np.abs(c1 - c2).max() < 4, f"face {f}: pyrender {c1}, mitsuba {c2}"
         compared += 1
     assert compared >= 2
+
+
+def test_pyrender_equal_depth_goes_to_the_mesh_added_first():
+    """Two coincident quads (equal depth at every pixel, like a twin's table/wall seam): the first added wins,
+    in every renderer. pyrender alone orders such ties by a set's iteration order (memory addresses), which
+    changed between runs of the same twin frame."""
+    from render_scripts.pyrender_backend import PyrenderRenderer
+    K = np.array([[80.0, 0, (W - 1) / 2], [0, 80.0, (H - 1) / 2], [0, 0, 1]])
+    corners = [[-0.2, -0.2, 0.0], [0.2, -0.2, 0.0], [0.2, 0.2, 0.0], [-0.2, 0.2, 0.0]]
+    red, blue = quad_mesh(corners, color=(0.9, 0.1, 0.1)), quad_mesh(corners, color=(0.1, 0.1, 0.9))
+    T = np.eye(4)
+    T[2, 3] = 0.6
+    keep = []  # renderers kept alive, so that each new scene's nodes get other addresses
+    for trial in range(6):
+        for first, second, lab in ((red, blue, 1), (blue, red, 1)):
+            r = PyrenderRenderer(W, H)
+            for m, label in ((first, 1), (second, 2)):
+                r.set_pose(r.add_mesh(m, label), T)
+            rgb, depth, label = r.render(K)
+            keep.append(r)
+            inside = depth > 0
+            assert inside.sum() > 0.3 * W * H
+            want = 0 if first is red else 2  # the dominant channel of the first-added quad
+            assert (rgb[inside].argmax(-1) == want).all(), f"trial {trial}: the second-added quad showed"
+            assert (label[inside] == lab).all()
+    for r in keep:
+        r.close()
