@@ -54,7 +54,7 @@ test-rust:
 
 test-python:
 	@if ls render_scripts/tests/test_*.py >/dev/null 2>&1; then \
-	  $(PY) -m pytest -q render_scripts/tests harness/py/tests; \
+	  $(PY) -m pytest -q -rs render_scripts/tests harness/py/tests; \
 	else echo "test-python: no Python tests yet (render_scripts/tests/test_*.py)"; fi
 
 check-data: ## say where the YCB data is, or how to get it
