@@ -254,8 +254,13 @@ mod tests {
         assert_eq!(track_frames(&all, Some((9, 600)), "v").unwrap(), (vec![9, 10], 0));
         // a twin with only the basin's frames rendered: a 1:600 track would jump 99 frames at a time
         let sparse = [100, 200, 300, 400, 500];
-        assert_eq!(track_frames(&sparse, Some((1, 600)), "v").unwrap(), (sparse.to_vec(), 4 * 99));
-        let e = track_frames(&sparse, Some((1, 3)), "work/twin/data/0050").unwrap_err().to_string();
+        assert_eq!(
+            track_frames(&sparse, Some((1, 600)), "v").unwrap(),
+            (sparse.to_vec(), 4 * 99)
+        );
+        let e = track_frames(&sparse, Some((1, 3)), "work/twin/data/0050")
+            .unwrap_err()
+            .to_string();
         assert!(
             e.contains("work/twin/data/0050") && e.contains("1:3") && e.contains("5 frames") && e.contains("100–500"),
             "{e}"
