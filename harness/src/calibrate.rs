@@ -19,7 +19,7 @@ use tracker::align::BakedGridRenderer;
 use tracker::nerf::ObjectAsset;
 
 use crate::error::{HarnessError, Result};
-use crate::metrics::{ray_errors, rotation_error_deg, translation_error_m};
+use crate::metrics::{median, ray_errors, rotation_error_deg, translation_error_m};
 use crate::pixtrack::{PixTrack, PixTrackConfig, TemplateRenderer};
 use crate::run::Mode;
 
@@ -51,19 +51,6 @@ pub struct Calibration {
     pub rounds: Vec<CalibrationRound>,
     /// The calibrated scale (the last round's).
     pub scale: f64,
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
 }
 
 /// Refines from the GT of every view in `idx` with the asset's grid drawn at `scale`; `progress` is called after
