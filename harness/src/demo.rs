@@ -195,7 +195,7 @@ pub fn run_demo(cfg: &DemoConfig, log: &mut dyn FnMut(&str)) -> Result<DemoResul
     let train_seconds = t0.elapsed().as_secs_f64();
     let baked = BakedGrid::bake(&model, &BakeConfig::default());
     let pts = tracker::nerf::points::select_points(&baked, &views, &PointsConfig::default());
-    let points: Vec<Point3<f64>> = pts.points.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect();
+    let points: Vec<Point3<f64>> = pts.points_f64();
     log(&format!(
         "baked {} bricks, {} surface points; tracking {} frames",
         baked.n_bricks(),

@@ -491,17 +491,12 @@ mod tests {
     use super::*;
     use crate::nerf::{metrics, render::render, synthetic};
 
-    /// A small configuration sized for the test suite (dev profile, shared cores).
-    pub(crate) fn tiny_config() -> TrainConfig {
-        TrainConfig::tiny()
-    }
-
     /// Trains the tiny box scene (used by several tests; about 20 s in the dev profile on 2 cores).
     pub(crate) fn train_box() -> (NerfModel, TrainReport, Vec<TrainView>) {
         let train_views = synthetic::views(32, 64, 0.35, 0.0);
         let half = synthetic::HALF;
         let (model, report) =
-            train(&train_views, half.map(|h| -h), half, &tiny_config(), &mut |_| {}).expect("training runs");
+            train(&train_views, half.map(|h| -h), half, &TrainConfig::tiny(), &mut |_| {}).expect("training runs");
         (model, report, synthetic::views(4, 64, 0.35, 0.37))
     }
 
@@ -695,7 +690,7 @@ mod tests {
             steps: 60,
             rays_per_step: 512,
             chunk_rays: 64,
-            ..tiny_config()
+            ..TrainConfig::tiny()
         };
         let (model, _) = train(&views, half.map(|h| -h), half, &cfg, &mut |_| {}).unwrap();
         let casters: Vec<RayCaster> = views
@@ -745,7 +740,7 @@ mod tests {
             steps: 12,
             rays_per_step: 256,
             chunk_rays: 32,
-            ..tiny_config()
+            ..TrainConfig::tiny()
         };
         let half = synthetic::HALF;
         let (a, _) = train(&v, half.map(|h| -h), half, &cfg, &mut |_| {}).unwrap();
@@ -772,11 +767,11 @@ mod tests {
     #[test]
     fn bad_input_is_an_error() {
         let half = synthetic::HALF;
-        assert!(train(&[], half.map(|h| -h), half, &tiny_config(), &mut |_| {}).is_err());
+        assert!(train(&[], half.map(|h| -h), half, &TrainConfig::tiny(), &mut |_| {}).is_err());
         let mut v = synthetic::views(1, 16, 0.35, 0.0);
         v[0].mask.pop();
         assert!(matches!(
-            train(&v, half.map(|h| -h), half, &tiny_config(), &mut |_| {}),
+            train(&v, half.map(|h| -h), half, &TrainConfig::tiny(), &mut |_| {}),
             Err(NerfError::BadInput(_))
         ));
     }
