@@ -23,6 +23,13 @@ pub struct LmConfig {
     pub step_tol_translation: f64,
     /// Stop when an accepted step rotates less than this, radians (and the translation test holds).
     pub step_tol_rotation: f64,
+    /// Multiplies both step tolerances on every level but the finest (dimensionless, ≥ 1; 1 = the same test
+    /// everywhere). A coarse level only has to hand the next level a start inside its basin, so it need not
+    /// settle to 10 µm: at 30 (0.3 mm and 3·10⁻⁴ rad, a tenth of a stride-4 pixel at 0.8 m) the bench clips take
+    /// 20–40 % fewer LM iterations (cracker RGB-D 34 → 21) with the same median ADD and jitter, and the twin
+    /// check and the real 2 cm / 5° rates of `make basin` stay within a trial or two (15 Dec, sixteenth session,
+    /// `results/basin_notes.md`).
+    pub coarse_step_tol_scale: f64,
     /// Stop when `max |g|` of the per-point mean cost gradient falls below this (cost units per metre/radian).
     pub gradient_tol: f64,
     /// Fewest valid points for a level to be optimised at all.
@@ -39,6 +46,7 @@ impl Default for LmConfig {
             max_iterations: vec![30, 30, 30],
             step_tol_translation: 1e-5,
             step_tol_rotation: 1e-5,
+            coarse_step_tol_scale: 30.0,
             gradient_tol: 1e-10,
             min_points: 12,
         }

@@ -160,6 +160,45 @@ fn rgbd_converges_from_1cm_3deg() {
 }
 
 #[test]
+fn coarse_step_tolerance_ends_the_coarse_levels_sooner_and_keeps_the_precision() {
+    let s = setup(None);
+    let ext = GradientExtractor::default();
+    let run = |scale: f64, rgbd: bool| {
+        let mut cfg = AlignConfig::default();
+        cfg.lm.coarse_step_tol_scale = scale;
+        cfg.passes = 1;
+        run_trials(&s, &ext, &cfg, rgbd, 20, 11)
+    };
+    for rgbd in [false, true] {
+        let (strict, loose) = (run(1.0, rgbd), run(30.0, rgbd));
+        let coarse_iterations = |t: &Trials| -> usize {
+            t.reports
+                .iter()
+                .map(|r| {
+                    r.levels[..r.levels.len() - 1]
+                        .iter()
+                        .map(|l| l.iterations)
+                        .sum::<usize>()
+                })
+                .sum()
+        };
+        let (a, b) = (coarse_iterations(&strict), coarse_iterations(&loose));
+        assert!(b < a, "rgbd {rgbd}: coarse iterations {a} at scale 1, {b} at scale 30");
+        // The finest level still settles to the unscaled tolerance: the same precision.
+        let (tol_t, tol_r) = if rgbd { (0.001, 0.1) } else { (0.002, 0.2) };
+        assert!(
+            loose.rate(tol_t, tol_r) >= strict.rate(tol_t, tol_r) - 0.05,
+            "rgbd {rgbd}: {} vs {}",
+            loose.rate(tol_t, tol_r),
+            strict.rate(tol_t, tol_r)
+        );
+        for r in &loose.reports {
+            assert_eq!(r.levels.last().unwrap().termination, Termination::Step);
+        }
+    }
+}
+
+#[test]
 fn iteration_cap_is_a_report_not_an_error() {
     let s = setup(None);
     let mut cfg = AlignConfig::default();

@@ -7,7 +7,8 @@
 //!   λ ← max(λ/f, λ_min)), else rejects it (λ ← λ·f).
 //! - Stopping rules, in order: `max|g| < gradient_tol` → `Gradient`; an accepted step with `‖δ_t‖ < step_tol_translation`
 //!   and `‖δ_ω‖ < step_tol_rotation` → `Step`; a rejected step that is itself below both tolerances → `Step`;
-//!   λ > `lambda_max` → `NoDecrease`; iteration cap → `MaxIterations` (a report, not an error).
+//!   λ > `lambda_max` → `NoDecrease`; iteration cap → `MaxIterations` (a report, not an error). Every level but
+//!   the finest uses both step tolerances times `lm.coarse_step_tol_scale`.
 //! - With `depth.free_feature_range` and an active depth term, the finest level solves for a seventh unknown, the
 //!   features' range offset ([`super::residuals::RangeNuisance`], starting at 0, along the viewing direction of
 //!   the points' centroid at the level's start pose), with the same damping, acceptance and stopping rules (its step
@@ -194,7 +195,12 @@ pub fn align(
             dir: (pose * points_centroid(&prep.points_obj)).coords.normalize(),
             offset: 0.0,
         });
-        let (new_pose, report) = optimize_level(prep, query, level, &weights, &pose, cap, cfg, prior, range);
+        let tol_scale = if finest {
+            1.0
+        } else {
+            cfg.lm.coarse_step_tol_scale.max(1.0)
+        };
+        let (new_pose, report) = optimize_level(prep, query, level, &weights, &pose, cap, tol_scale, cfg, prior, range);
         pose = new_pose;
         levels.push(report);
     }
@@ -254,6 +260,7 @@ fn optimize_level(
     weights: &[f64],
     init: &Pose,
     max_iterations: usize,
+    tol_scale: f64,
     cfg: &AlignConfig,
     prior: Option<(&Pose, &MotionPrior)>,
     range: Option<RangeNuisance>,
@@ -314,9 +321,9 @@ fn optimize_level(
             report.solver_fallbacks += 1;
         }
         report.iterations += 1;
-        let small = tangent_t(&delta).norm() < lm.step_tol_translation
-            && tangent_omega(&delta).norm() < lm.step_tol_rotation
-            && d_offset.abs() < lm.step_tol_translation;
+        let small = tangent_t(&delta).norm() < lm.step_tol_translation * tol_scale
+            && tangent_omega(&delta).norm() < lm.step_tol_rotation * tol_scale
+            && d_offset.abs() < lm.step_tol_translation * tol_scale;
         let candidate = left_perturb(&delta, &pose);
         let next = eval(&candidate, offset + d_offset);
         if next.cost < cur.cost {

@@ -16,6 +16,9 @@ use super::{ops, FeatureExtractor, FeatureLevel, FeaturePyramid};
 use crate::lie::ChannelMap;
 use rayon::prelude::*;
 
+/// `eps` of the per-pixel L2 normalisation (as [`ops::l2_normalise`] takes it).
+const L2_EPS: f32 = 1e-3;
+
 /// Parameters of [`GradientExtractor`]. Lengths are in pixels *of the level*, intensities in [0, 1] units.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GradientConfig {
@@ -121,28 +124,42 @@ impl GradientExtractor {
         } else {
             planes.iter().map(|p| self.normalised(p, w, h)).collect()
         };
-        let mut out = ChannelMap::zeros(w, h, nc);
-        for (pi, n) in normalised.iter().enumerate() {
-            for y in 0..h {
-                let (ym, yp) = (y.saturating_sub(1), (y + 1).min(h - 1));
-                let dy = (yp - ym).max(1) as f32;
-                let (row, up, down) = (
-                    &n[y * w..(y + 1) * w],
-                    &n[ym * w..(ym + 1) * w],
-                    &n[yp * w..(yp + 1) * w],
-                );
-                let dst = &mut out.data[y * w * nc..(y + 1) * w * nc];
-                for x in 0..w {
-                    let (xm, xp) = (x.saturating_sub(1), (x + 1).min(w - 1));
-                    let o = &mut dst[x * nc..(x + 1) * nc];
-                    o[pi] = row[x];
-                    o[np + 2 * pi] = (row[xp] - row[xm]) / (xp - xm).max(1) as f32;
-                    o[np + 2 * pi + 1] = (down[x] - up[x]) / dy;
+        // Per pixel: the planes' values and central differences, then the L2 normalisation of
+        // [`ops::l2_normalise`] (same operations in the same order, so the same bits), one row per task.
+        if w == 0 || h == 0 {
+            return ChannelMap::zeros(w, h, nc);
+        }
+        let mut data = vec![0.0f32; w * h * nc];
+        let row_features = |y: usize, dst: &mut [f32]| {
+            let (ym, yp) = (y.saturating_sub(1), (y + 1).min(h - 1));
+            let dy = (yp - ym).max(1) as f32;
+            let mut f = [0.0f32; 9];
+            for x in 0..w {
+                let (xm, xp) = (x.saturating_sub(1), (x + 1).min(w - 1));
+                let dx = (xp - xm).max(1) as f32;
+                for (pi, n) in normalised.iter().enumerate() {
+                    f[pi] = n[y * w + x];
+                    f[np + 2 * pi] = (n[y * w + xp] - n[y * w + xm]) / dx;
+                    f[np + 2 * pi + 1] = (n[yp * w + x] - n[ym * w + x]) / dy;
+                }
+                let f = &f[..nc];
+                let n2: f32 = f.iter().map(|v| v * v).sum();
+                let inv = 1.0 / (n2 + L2_EPS * L2_EPS).sqrt();
+                for (o, v) in dst[x * nc..(x + 1) * nc].iter_mut().zip(f) {
+                    *o = v * inv;
                 }
             }
+        };
+        if w * h >= 4096 {
+            data.par_chunks_mut(w * nc)
+                .enumerate()
+                .for_each(|(y, dst)| row_features(y, dst));
+        } else {
+            data.chunks_mut(w * nc)
+                .enumerate()
+                .for_each(|(y, dst)| row_features(y, dst));
         }
-        ops::l2_normalise(&mut out, 1e-3);
-        out
+        ChannelMap::from_vec(w, h, nc, data).expect("a map of the level's size")
     }
 }
 
@@ -262,6 +279,49 @@ mod tests {
             "chromaticity features changed under shading: mean cosine {c_chroma}"
         );
         assert!(c_plain < c_chroma - 0.01, "colour {c_plain} vs chromaticity {c_chroma}");
+    }
+
+    /// The level as it was computed before the per-pixel fusion: every plane's values and central differences
+    /// written into the map, then [`ops::l2_normalise`] over it.
+    fn level_unfused(ext: &GradientExtractor, img: &ChannelMap) -> ChannelMap {
+        let (w, h) = (img.width, img.height);
+        let planes: Vec<Vec<f32>> = (0..3).map(|c| ops::channel(img, c)).collect();
+        let np = planes.len();
+        let nc = np * 3;
+        let mut out = ChannelMap::zeros(w, h, nc);
+        for (pi, p) in planes.iter().enumerate() {
+            let n = ext.normalised(p, w, h);
+            for y in 0..h {
+                let (ym, yp) = (y.saturating_sub(1), (y + 1).min(h - 1));
+                for x in 0..w {
+                    let (xm, xp) = (x.saturating_sub(1), (x + 1).min(w - 1));
+                    let o = out.pixel_mut(x, y);
+                    o[pi] = n[y * w + x];
+                    o[np + 2 * pi] = (n[y * w + xp] - n[y * w + xm]) / (xp - xm).max(1) as f32;
+                    o[np + 2 * pi + 1] = (n[yp * w + x] - n[ym * w + x]) / (yp - ym).max(1) as f32;
+                }
+            }
+        }
+        ops::l2_normalise(&mut out, 1e-3);
+        out
+    }
+
+    #[test]
+    fn the_fused_level_is_bit_identical_to_gradients_then_normalisation() {
+        // Large enough for the row-parallel path, and a small one for the serial path; odd sizes for the borders.
+        for (w, h) in [(97, 61), (13, 7), (1, 5)] {
+            let img = texture(44, w, h);
+            let ext = GradientExtractor::default();
+            let fused = ext.level(&img);
+            let plain = level_unfused(&ext, &img);
+            assert_eq!((fused.width, fused.height, fused.channels), (w, h, 9));
+            let same = fused
+                .data
+                .iter()
+                .zip(&plain.data)
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+            assert!(same, "{w}×{h}: the fused level differs from the unfused one");
+        }
     }
 
     #[test]

@@ -13,20 +13,25 @@ pub fn downsample(map: &ChannelMap, stride: u32) -> ChannelMap {
     }
     let (w, h, c) = (map.width / s, map.height / s, map.channels);
     let mut out = ChannelMap::zeros(w, h, c);
+    if w == 0 || h == 0 {
+        return out;
+    }
     let norm = 1.0 / (s * s) as f32;
-    for y in 0..h {
-        for x in 0..w {
-            let o = out.pixel_mut(x, y);
-            for dy in 0..s {
-                for dx in 0..s {
-                    let p = map.pixel(x * s + dx, y * s + dy);
-                    for ch in 0..c {
-                        o[ch] += p[ch];
+    let src_w = map.width * c;
+    // Per output pixel the block's pixels are summed row by row, left to right, from 0 (one row of outputs at a
+    // time, straight from the source rows).
+    for (y, dst) in out.data.chunks_exact_mut(w * c).enumerate() {
+        for dy in 0..s {
+            let row = &map.data[(y * s + dy) * src_w..][..w * s * c];
+            for (o, block) in dst.chunks_exact_mut(c).zip(row.chunks_exact(s * c)) {
+                for p in block.chunks_exact(c) {
+                    for (a, v) in o.iter_mut().zip(p) {
+                        *a += v;
                     }
                 }
             }
-            o.iter_mut().for_each(|v| *v *= norm);
         }
+        dst.iter_mut().for_each(|v| *v *= norm);
     }
     out
 }
@@ -143,6 +148,32 @@ pub fn l2_normalise(map: &mut ChannelMap, eps: f32) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn downsample_sums_each_block_in_row_order() {
+        // The per-pixel loop it replaced: block rows outer, columns inner, channels innermost, from 0.
+        let (w, h, c, s) = (23usize, 14usize, 3usize, 4usize);
+        let data: Vec<f32> = (0..w * h * c).map(|i| ((i * 37) % 101) as f32 / 7.0).collect();
+        let m = ChannelMap::from_vec(w, h, c, data).unwrap();
+        let d = downsample(&m, s as u32);
+        assert_eq!((d.width, d.height), (5, 3));
+        for y in 0..d.height {
+            for x in 0..d.width {
+                let mut o = vec![0.0f32; c];
+                for dy in 0..s {
+                    for dx in 0..s {
+                        let p = m.pixel(x * s + dx, y * s + dy);
+                        for ch in 0..c {
+                            o[ch] += p[ch];
+                        }
+                    }
+                }
+                o.iter_mut().for_each(|v| *v *= 1.0 / (s * s) as f32);
+                let got = d.pixel(x, y);
+                assert!(o.iter().zip(got).all(|(a, b)| a.to_bits() == b.to_bits()), "({x}, {y})");
+            }
+        }
+    }
 
     #[test]
     fn downsample_averages_blocks() {
