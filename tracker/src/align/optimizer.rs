@@ -74,6 +74,7 @@ pub fn occlusion_weights(
     } else {
         0.0
     };
+    let r = cfg.masks.occlusion_dilation.max(0.0).round() as i64;
     for (i, p) in prep.points_obj.iter().enumerate() {
         // Points already without weight (not visible in the reference) cannot be masked further.
         if w[i] <= 0.0 {
@@ -85,28 +86,31 @@ pub fn occlusion_weights(
         };
         // Any measurement within `occlusion_dilation` pixels nearer than the point by the threshold hides it:
         // next to an occluder's edge both the depth and the feature residuals are unreliable.
-        let r = cfg.masks.occlusion_dilation.max(0.0).round() as i64;
         let (cx, cy) = (px.x.round() as i64, px.y.round() as i64);
         let limit = p_cam.z + shift - cfg.masks.occlusion_threshold;
-        let mut hidden = false;
-        'search: for y in (cy - r)..=(cy + r) {
-            for x in (cx - r)..=(cx + r) {
-                if x < 0 || y < 0 || x >= depth.width as i64 || y >= depth.height as i64 {
-                    continue;
-                }
-                let d = depth.pixel(x as usize, y as usize)[0] as f64;
-                if d > 0.0 && d < limit {
-                    hidden = true;
-                    break 'search;
-                }
-            }
-        }
+        let hidden = nearer_in_window(depth, cx, cy, r, limit);
         if hidden {
             w[i] = 0.0;
             occluded += 1;
         }
     }
     (w, occluded)
+}
+
+/// Whether some pixel of `depth` (channel 0) within the `(2r + 1)²` window around `(cx, cy)`, clipped to the
+/// image, measures `0 < d < limit` (read row by row; 0 is no measurement).
+fn nearer_in_window(depth: &crate::lie::ChannelMap, cx: i64, cy: i64, r: i64, limit: f64) -> bool {
+    let (x0, x1) = ((cx - r).max(0), (cx + r).min(depth.width as i64 - 1));
+    let (y0, y1) = ((cy - r).max(0), (cy + r).min(depth.height as i64 - 1));
+    let c = depth.channels;
+    x0 <= x1
+        && (y0..=y1).any(|y| {
+            let row = &depth.data[(y as usize * depth.width + x0 as usize) * c..][..(x1 - x0) as usize * c + 1];
+            row.iter().step_by(c).any(|&d| {
+                let d = d as f64;
+                d > 0.0 && d < limit
+            })
+        })
 }
 
 /// Median over the prepared points of `D(π(p_cam)) − z` (nearest pixel, measured depth only), metres; 0 if none.
@@ -363,6 +367,54 @@ mod tests {
     use crate::lie::exp_so3;
     use crate::lie::testing::Rng;
     use nalgebra::{Translation3, Vector3, Vector6};
+
+    #[test]
+    fn the_occlusion_window_finds_what_a_pixel_by_pixel_search_finds() {
+        let mut rng = Rng::new(9);
+        for channels in [1usize, 2] {
+            let (w, h) = (37usize, 23usize);
+            // Depths 0.5–1.5 m with a fifth of the pixels unmeasured (0).
+            let data: Vec<f32> = (0..w * h * channels)
+                .map(|_| {
+                    if rng.uniform(0.0, 1.0) < 0.2 {
+                        0.0
+                    } else {
+                        rng.uniform(0.5, 1.5) as f32
+                    }
+                })
+                .collect();
+            let depth = crate::lie::ChannelMap::from_vec(w, h, channels, data).unwrap();
+            let naive = |cx: i64, cy: i64, r: i64, limit: f64| {
+                for y in (cy - r)..=(cy + r) {
+                    for x in (cx - r)..=(cx + r) {
+                        if x < 0 || y < 0 || x >= w as i64 || y >= h as i64 {
+                            continue;
+                        }
+                        let d = depth.pixel(x as usize, y as usize)[0] as f64;
+                        if d > 0.0 && d < limit {
+                            return true;
+                        }
+                    }
+                }
+                false
+            };
+            let (mut found, mut tested) = (0, 0);
+            for _ in 0..3000 {
+                let cx = rng.uniform(-8.0, w as f64 + 8.0) as i64;
+                let cy = rng.uniform(-8.0, h as f64 + 8.0) as i64;
+                let r = rng.uniform(0.0, 5.0) as i64;
+                let limit = rng.uniform(0.4, 0.7);
+                let got = nearer_in_window(&depth, cx, cy, r, limit);
+                assert_eq!(got, naive(cx, cy, r, limit), "({cx}, {cy}) r {r} limit {limit}");
+                found += got as usize;
+                tested += 1;
+            }
+            assert!(
+                found > 100 && found < tested - 100,
+                "{found} of {tested}: both answers are tested"
+            );
+        }
+    }
 
     #[test]
     fn motion_prior_gradient_matches_its_cost() {

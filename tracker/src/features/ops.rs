@@ -16,10 +16,40 @@ pub fn downsample(map: &ChannelMap, stride: u32) -> ChannelMap {
     if w == 0 || h == 0 {
         return out;
     }
+    match c {
+        1 => downsample_rows::<1>(map, s, &mut out),
+        3 => downsample_rows::<3>(map, s, &mut out),
+        _ => downsample_rows_dyn(map, s, &mut out),
+    }
+    out
+}
+
+/// [`downsample`]'s sums for `C` channels (the channel count known to the compiler): per output pixel the block's
+/// pixels are summed row by row, left to right, from 0, then scaled by `1/s²`.
+fn downsample_rows<const C: usize>(map: &ChannelMap, s: usize, out: &mut ChannelMap) {
     let norm = 1.0 / (s * s) as f32;
-    let src_w = map.width * c;
-    // Per output pixel the block's pixels are summed row by row, left to right, from 0 (one row of outputs at a
-    // time, straight from the source rows).
+    let (w, src_w) = (out.width, map.width * C);
+    for (y, dst) in out.data.chunks_exact_mut(w * C).enumerate() {
+        for dy in 0..s {
+            let row = &map.data[(y * s + dy) * src_w..][..w * s * C];
+            for (o, block) in dst.chunks_exact_mut(C).zip(row.chunks_exact(s * C)) {
+                let mut acc: [f32; C] = o.try_into().expect("C channels");
+                for p in block.chunks_exact(C) {
+                    for k in 0..C {
+                        acc[k] += p[k];
+                    }
+                }
+                o.copy_from_slice(&acc);
+            }
+        }
+        dst.iter_mut().for_each(|v| *v *= norm);
+    }
+}
+
+/// [`downsample_rows`] for any channel count.
+fn downsample_rows_dyn(map: &ChannelMap, s: usize, out: &mut ChannelMap) {
+    let (c, norm) = (map.channels, 1.0 / (s * s) as f32);
+    let (w, src_w) = (out.width, map.width * c);
     for (y, dst) in out.data.chunks_exact_mut(w * c).enumerate() {
         for dy in 0..s {
             let row = &map.data[(y * s + dy) * src_w..][..w * s * c];
@@ -33,7 +63,6 @@ pub fn downsample(map: &ChannelMap, stride: u32) -> ChannelMap {
         }
         dst.iter_mut().for_each(|v| *v *= norm);
     }
-    out
 }
 
 /// Channel `ch` of a map as a plane.
@@ -152,25 +181,30 @@ mod tests {
     #[test]
     fn downsample_sums_each_block_in_row_order() {
         // The per-pixel loop it replaced: block rows outer, columns inner, channels innermost, from 0.
-        let (w, h, c, s) = (23usize, 14usize, 3usize, 4usize);
-        let data: Vec<f32> = (0..w * h * c).map(|i| ((i * 37) % 101) as f32 / 7.0).collect();
-        let m = ChannelMap::from_vec(w, h, c, data).unwrap();
-        let d = downsample(&m, s as u32);
-        assert_eq!((d.width, d.height), (5, 3));
-        for y in 0..d.height {
-            for x in 0..d.width {
-                let mut o = vec![0.0f32; c];
-                for dy in 0..s {
-                    for dx in 0..s {
-                        let p = m.pixel(x * s + dx, y * s + dy);
-                        for ch in 0..c {
-                            o[ch] += p[ch];
+        for (c, s) in [(3usize, 4usize), (1, 2), (2, 3), (3, 1)] {
+            let (w, h) = (23usize, 14usize);
+            let data: Vec<f32> = (0..w * h * c).map(|i| ((i * 37) % 101) as f32 / 7.0).collect();
+            let m = ChannelMap::from_vec(w, h, c, data).unwrap();
+            let d = downsample(&m, s as u32);
+            assert_eq!((d.width, d.height), (w / s, h / s));
+            for y in 0..d.height {
+                for x in 0..d.width {
+                    let mut o = vec![0.0f32; c];
+                    for dy in 0..s {
+                        for dx in 0..s {
+                            let p = m.pixel(x * s + dx, y * s + dy);
+                            for ch in 0..c {
+                                o[ch] += p[ch];
+                            }
                         }
                     }
+                    o.iter_mut().for_each(|v| *v *= 1.0 / (s * s) as f32);
+                    let got = d.pixel(x, y);
+                    assert!(
+                        o.iter().zip(got).all(|(a, b)| a.to_bits() == b.to_bits()),
+                        "{c} channels, stride {s}: ({x}, {y})"
+                    );
                 }
-                o.iter_mut().for_each(|v| *v *= 1.0 / (s * s) as f32);
-                let got = d.pixel(x, y);
-                assert!(o.iter().zip(got).all(|(a, b)| a.to_bits() == b.to_bits()), "({x}, {y})");
             }
         }
     }
