@@ -180,16 +180,14 @@ NIGHTLY_OBJECTS ?= 006_mustard_bottle
 NIGHTLY_VIDEOS  ?= 0050
 NIGHTLY_FRAMES  ?= 1:200
 
-paper-table: build-release twin ## views -> NeRFs -> twins -> both modes -> results/paper_table.{md,csv,tex} (skips what exists)
+paper-table: build-release twin ## views -> NeRFs -> twins -> both modes -> results/paper_table.{md,csv,tex} (keeps runs made with the same configuration: eval --reuse)
 	@for o in $(PAPER_OBJECTS); do \
 	  [ -f work/objects/$$o/manifest.json ] || $(MAKE) nerf OBJ=$$o || exit 1; \
 	done
 	@$(foreach o,$(PAPER_OBJECTS),for m in rgb rgbd; do \
 	  out=$(RUNS)/paper/$(o)_$$m; \
-	  if [ -f $$out/summary.json ]; then echo "paper-table: $$out done"; continue; fi; \
-	  resume=$$( [ -s $$out/frames.csv ] && echo --resume ); \
 	  $(PIXTRACK) eval --method pixtrack --template nerf --dataset $(TWIN_OUT) --objects $(o) \
-	    --videos $(subst $(space),$(comma),$(call tracks_of,$(o))) --frames $(EVAL_FRAMES) --mode $$m --out $$out $$resume || exit 1; \
+	    --videos $(subst $(space),$(comma),$(call tracks_of,$(o))) --frames $(EVAL_FRAMES) --mode $$m --out $$out --reuse || exit 1; \
 	done;)
 	$(PIXTRACK) table $(RUNS)/paper/*/frames.csv --out results --method pixtrack
 	@mkdir -p results/paper_frames && rm -f results/paper_frames/*.csv results/paper_frames/*.csv.gz
@@ -265,12 +263,10 @@ baselines: build-release setup-venv ## pixtrack, keyframes, icp, pnp, hold on th
 	@$(foreach o,$(BASE_OBJECTS),for m in $(BASE_METHODS); do for mode in rgb rgbd; do \
 	  case "$$m:$$mode" in (icp:rgb|pnp:rgbd) continue;; esac; \
 	  out=$(RUNS)/baselines/$(o)_$${m}_$$mode; \
-	  if [ -f $$out/summary.json ]; then echo "baselines: $$out done"; continue; fi; \
-	  resume=$$( [ -s $$out/frames.csv ] && echo --resume ); \
 	  echo "baselines: $(o) $$m $$mode"; \
 	  nice $(PIXTRACK) eval --method $$m --dataset $(TWIN_OUT) --objects $(o) \
 	    --videos $(subst $(space),$(comma),$(call tracks_of,$(o))) --frames $(BASE_FRAMES) --mode $$mode \
-	    --python $(PY) --out $$out $$resume > /dev/null || exit 1; \
+	    --python $(PY) --out $$out --reuse > /dev/null || exit 1; \
 	done; done;)
 	@mkdir -p results/baselines_frames && rm -f results/baselines_frames/*.csv.gz
 	@for d in $(RUNS)/baselines/*/; do gzip -9 -n -c $$d/frames.csv > results/baselines_frames/$$(basename $$d).csv.gz; done

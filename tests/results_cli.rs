@@ -148,3 +148,76 @@ fn overlay_draws_the_gt_contours_on_a_real_frame() {
         "{on} of {green} contour pixels near the labels"
     );
 }
+
+#[test]
+fn eval_reuse_keeps_a_finished_run_and_tracks_again_when_the_configuration_changed() {
+    let Some(root) = ycb_root() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("hold");
+    let eval = |frames: &str| {
+        pixtrack()
+            .args([
+                "eval",
+                "--method",
+                "hold",
+                "--mode",
+                "rgb",
+                "--objects",
+                "009_gelatin_box",
+                "--videos",
+                "0000",
+            ])
+            .args(["--frames", frames, "--reuse"])
+            .arg("--dataset")
+            .arg(&root)
+            .arg("--ycb-root")
+            .arg(&root)
+            .arg("--out")
+            .arg(&run)
+            .output()
+            .unwrap()
+    };
+    let first = eval("1:100");
+    assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
+    let rows = harness::records::read_records(&run.join("frames.csv")).unwrap().len();
+    assert!(rows > 0 && run.join("summary.json").is_file());
+    // The same again: kept, nothing appended.
+    let again = eval("1:100");
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(again.status.success() && err.contains("kept"), "{err}");
+    assert_eq!(
+        harness::records::read_records(&run.join("frames.csv")).unwrap().len(),
+        rows
+    );
+    // Another frame range: tracked again from the start, the field named.
+    let other = eval("1:1");
+    let err = String::from_utf8_lossy(&other.stderr);
+    assert!(other.status.success() && err.contains("`frames."), "{err}");
+    assert_eq!(
+        harness::records::read_records(&run.join("frames.csv")).unwrap().len(),
+        1
+    );
+    // Without --reuse or --resume an existing run is refused, and its summary stays.
+    let plain = pixtrack()
+        .args([
+            "eval",
+            "--method",
+            "hold",
+            "--mode",
+            "rgb",
+            "--objects",
+            "009_gelatin_box",
+            "--videos",
+            "0000",
+        ])
+        .arg("--dataset")
+        .arg(&root)
+        .arg("--ycb-root")
+        .arg(&root)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(!plain.status.success() && String::from_utf8_lossy(&plain.stderr).contains("--reuse"));
+    assert!(run.join("summary.json").is_file());
+}

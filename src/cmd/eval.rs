@@ -6,6 +6,8 @@ use datasets::poses::PoseIndex;
 use datasets::root::YcbRoot;
 use harness::protocol::{ProtocolConfig, Reloc};
 use harness::run::{run_eval, shard, EvalConfig, Mode, Progress, TrackJob};
+
+use super::reuse::Reuse;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 
@@ -74,6 +76,12 @@ pub struct Args {
     /// Continue a killed run in --out to identical numbers.
     #[arg(long)]
     pub resume: bool,
+    /// Reuse what --out holds when its config.json and method.json match this invocation's: a finished run is
+    /// kept (nothing tracked), a partial one continued (as --resume); one made with another configuration (a
+    /// changed default included) is tracked again from the start, naming the first field that differs. A code
+    /// change that leaves every configuration field as it was is not detected: remove the folder after one.
+    #[arg(long, conflicts_with = "resume")]
+    pub reuse: bool,
     /// Run only shard i of N (`i/N`, 0-based) of the sorted track list, for cluster job arrays.
     #[arg(long)]
     pub shard: Option<String>,
@@ -139,6 +147,48 @@ fn parse_range(s: &str) -> anyhow::Result<(u32, u32)> {
     Ok((a, b))
 }
 
+/// The pixtrack method's configuration from the arguments (`keyframes` = the static-keyframe ablation).
+fn pixtrack_config(args: &Args) -> anyhow::Result<harness::pixtrack::PixTrackConfig> {
+    let mut method_cfg = harness::pixtrack::PixTrackConfig {
+        template: match args.template {
+            TemplateArg::Nerf => harness::pixtrack::Template::Nerf,
+            TemplateArg::Mesh => harness::pixtrack::Template::Mesh,
+        },
+        assets: args.assets.clone(),
+        ..Default::default()
+    };
+    if let Some(s) = &args.strides {
+        method_cfg.set_strides(super::tuning::parse_strides(s)?);
+    }
+    if args.method == "keyframes" {
+        harness::pixtrack::Ablation::StaticKeyframe.apply(&mut method_cfg);
+    }
+    for a in &args.ablation {
+        harness::pixtrack::Ablation::parse(a)
+            .with_context(|| format!("unknown --ablation {a}"))?
+            .apply(&mut method_cfg);
+    }
+    if let Some(j) = &args.method_json {
+        method_cfg = super::tuning::merged_config(&method_cfg, j).with_context(|| format!("--method-json {j}"))?;
+    }
+    Ok(method_cfg)
+}
+
+/// The icp / pnp baseline's configuration from the arguments.
+fn baseline_config(args: &Args) -> anyhow::Result<harness::baselines::BaselineConfig> {
+    let mut bcfg = harness::baselines::BaselineConfig::new(
+        harness::baselines::Baseline::parse(&args.method).context("icp or pnp")?,
+    );
+    bcfg.worker.python = args.python.clone();
+    bcfg.worker.py_path = args.baselines_py.clone();
+    bcfg.assets = args.assets.clone();
+    if let Some(p) = &args.baseline_config {
+        let text = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
+        bcfg.options = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", p.display()))?;
+    }
+    Ok(bcfg)
+}
+
 /// Runs the evaluation.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let root = YcbRoot::discover(args.ycb_root.as_deref())?;
@@ -175,7 +225,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         RelocArg::None => Reloc::None,
     };
     std::fs::create_dir_all(&args.out).with_context(|| format!("{}", args.out.display()))?;
-    let cfg = EvalConfig {
+    let mut cfg = EvalConfig {
         dataset: args.dataset.clone(),
         jobs,
         mode,
@@ -191,15 +241,72 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .join("+"),
         resume: args.resume,
     };
+    if !["hold", "pixtrack", "keyframes", "icp", "pnp"].contains(&args.method.as_str()) {
+        bail!(
+            "unknown --method {} (available: hold, pixtrack, keyframes, icp, pnp)",
+            args.method
+        );
+    }
+    let frames = root.model_frames().ok();
+    let pixtrack_cfg = match args.method.as_str() {
+        "pixtrack" | "keyframes" => Some(pixtrack_config(&args)?),
+        _ => None,
+    };
+    let baseline_cfg = match args.method.as_str() {
+        "icp" | "pnp" => Some(baseline_config(&args)?),
+        _ => None,
+    };
+    if args.reuse {
+        let (method, key) = match (&pixtrack_cfg, &baseline_cfg) {
+            (Some(p), _) => (Some(serde_json::to_value(p)?), None),
+            (None, Some(b)) => (Some(serde_json::to_value(b)?), Some("baseline")),
+            _ => (None, None),
+        };
+        match super::reuse::decide(&args.out, &serde_json::to_value(&cfg)?, method.as_ref(), key) {
+            Reuse::Keep => {
+                eprintln!(
+                    "{}: finished with this configuration, kept (--reuse)",
+                    args.out.display()
+                );
+                return Ok(());
+            }
+            Reuse::Continue => {
+                eprintln!(
+                    "{}: partial run with this configuration, continued (--reuse)",
+                    args.out.display()
+                );
+                cfg.resume = true;
+            }
+            Reuse::Fresh(Some(why)) => {
+                eprintln!(
+                    "{}: made with another configuration ({why}); tracking it again (--reuse)",
+                    args.out.display()
+                );
+                std::fs::remove_file(&cfg.out_csv).with_context(|| format!("{}", cfg.out_csv.display()))?;
+            }
+            Reuse::Fresh(None) => {}
+        }
+    }
+    if !cfg.resume && std::fs::metadata(&cfg.out_csv).is_ok_and(|m| m.len() > 0) {
+        bail!(
+            "{} exists: pass --resume to continue it, --reuse to keep or continue it when its configuration is this \
+             one's, or remove it",
+            cfg.out_csv.display()
+        );
+    }
+    // summary.json marks a finished run: gone until this one finishes.
+    let summary = args.out.join("summary.json");
+    if summary.is_file() {
+        std::fs::remove_file(&summary).with_context(|| format!("{}", summary.display()))?;
+    }
     std::fs::write(args.out.join("config.json"), serde_json::to_string_pretty(&cfg)?)?;
     let bar = ProgressBar::new(0).with_style(
         ProgressStyle::with_template("{msg:32} [{bar:40}] {pos}/{len} frames {per_sec} eta {eta}")?
             .progress_chars("=> "),
     );
     let progress = Bars { bar };
-    let frames = root.model_frames().ok();
-    let n = match args.method.as_str() {
-        "hold" => run_eval(
+    let n = match (args.method.as_str(), pixtrack_cfg, baseline_cfg) {
+        ("hold", _, _) => run_eval(
             &cfg,
             &harness::hold::HoldMethod {
                 models_dir: root.models_dir(),
@@ -207,48 +314,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             },
             &progress,
         )?,
-        "pixtrack" | "keyframes" => {
+        (_, Some(method_cfg), _) => {
             let frames = frames
                 .clone()
                 .context("the pixtrack method needs models/model_frames.json in the YCB root")?;
-            let mut method_cfg = harness::pixtrack::PixTrackConfig {
-                template: match args.template {
-                    TemplateArg::Nerf => harness::pixtrack::Template::Nerf,
-                    TemplateArg::Mesh => harness::pixtrack::Template::Mesh,
-                },
-                assets: args.assets.clone(),
-                ..Default::default()
-            };
-            if let Some(s) = &args.strides {
-                method_cfg.set_strides(super::tuning::parse_strides(s)?);
-            }
-            if args.method == "keyframes" {
-                harness::pixtrack::Ablation::StaticKeyframe.apply(&mut method_cfg);
-            }
-            for a in &args.ablation {
-                harness::pixtrack::Ablation::parse(a)
-                    .with_context(|| format!("unknown --ablation {a}"))?
-                    .apply(&mut method_cfg);
-            }
-            if let Some(j) = &args.method_json {
-                method_cfg =
-                    super::tuning::merged_config(&method_cfg, j).with_context(|| format!("--method-json {j}"))?;
-            }
             std::fs::write(args.out.join("method.json"), serde_json::to_string_pretty(&method_cfg)?)?;
             let method = harness::pixtrack::PixTrackMethod::new(root.models_dir(), frames, method_cfg);
             run_eval(&cfg, &method, &progress)?
         }
-        "icp" | "pnp" => {
-            let mut bcfg = harness::baselines::BaselineConfig::new(
-                harness::baselines::Baseline::parse(&args.method).expect("icp or pnp"),
-            );
-            bcfg.worker.python = args.python.clone();
-            bcfg.worker.py_path = args.baselines_py.clone();
-            bcfg.assets = args.assets.clone();
-            if let Some(p) = &args.baseline_config {
-                let text = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
-                bcfg.options = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", p.display()))?;
-            }
+        (_, _, Some(bcfg)) => {
+            // written again after the run with the worker's resolved settings
+            let planned = serde_json::json!({"baseline": bcfg});
+            std::fs::write(args.out.join("method.json"), serde_json::to_string_pretty(&planned)?)?;
             let method = harness::baselines::BaselineMethod::new(root.models_dir(), frames.clone(), bcfg.clone());
             let n = run_eval(&cfg, &method, &progress)?;
             let resolved: serde_json::Map<String, serde_json::Value> = method.resolved_configs().into_iter().collect();
@@ -256,7 +333,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             std::fs::write(args.out.join("method.json"), serde_json::to_string_pretty(&out)?)?;
             n
         }
-        other => bail!("unknown --method {other} (available: hold, pixtrack, keyframes, icp, pnp)"),
+        (other, _, _) => bail!("unknown --method {other} (available: hold, pixtrack, keyframes, icp, pnp)"),
     };
     progress.bar.finish_and_clear();
     let records = harness::records::read_records(&cfg.out_csv)?;

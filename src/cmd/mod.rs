@@ -9,5 +9,6 @@ pub mod nerf;
 pub mod nightly;
 pub mod overlay;
 pub mod refine;
+pub mod reuse;
 pub mod table;
 pub mod tuning;
