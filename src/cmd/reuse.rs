@@ -56,7 +56,7 @@ fn read_json(path: &Path) -> Option<Value> {
 }
 
 /// The decision for the run folder `out`, given the run configuration this invocation would write to
-/// `config.json` (its `resume` field is ignored) and, for methods that record one, the method configuration it
+/// `config.json` (its `resume` and `out_csv` fields are ignored) and, for methods that record one, the method configuration it
 /// would compare with `method.json` (under `method_key` when the file nests it, as icp / pnp do under `baseline`).
 pub fn decide(out: &Path, run_config: &Value, method: Option<&Value>, method_key: Option<&str>) -> Reuse {
     let frames = out.join("frames.csv");
@@ -66,7 +66,9 @@ pub fn decide(out: &Path, run_config: &Value, method: Option<&Value>, method_key
     let strip = |v: &Value| {
         let mut v = v.clone();
         if let Value::Object(m) = &mut v {
+            // how to write, not what: a moved folder keeps its run
             m.remove("resume");
+            m.remove("out_csv");
         }
         v
     };
@@ -117,7 +119,7 @@ mod tests {
     fn a_run_is_kept_continued_or_started_again_by_what_it_records() {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path();
-        let run = json!({"dataset": "work/twin", "frames": [1, 600], "resume": false});
+        let run = json!({"dataset": "work/twin", "frames": [1, 600], "resume": false, "out_csv": "a/frames.csv"});
         let method = json!({"align": {"lm": {"coarse_step_tol_scale": 30.0}}});
         // Nothing there yet.
         assert_eq!(decide(out, &run, Some(&method), None), Reuse::Fresh(None));
