@@ -154,7 +154,7 @@ fn eval_reuse_keeps_a_finished_run_and_tracks_again_when_the_configuration_chang
     let Some(root) = ycb_root() else { return };
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("hold");
-    let eval = |frames: &str| {
+    let eval = |extra: &[&str]| {
         pixtrack()
             .args([
                 "eval",
@@ -167,7 +167,7 @@ fn eval_reuse_keeps_a_finished_run_and_tracks_again_when_the_configuration_chang
                 "--videos",
                 "0000",
             ])
-            .args(["--frames", frames, "--reuse"])
+            .args(extra)
             .arg("--dataset")
             .arg(&root)
             .arg("--ycb-root")
@@ -177,12 +177,12 @@ fn eval_reuse_keeps_a_finished_run_and_tracks_again_when_the_configuration_chang
             .output()
             .unwrap()
     };
-    let first = eval("1:100");
+    let first = eval(&["--frames", "1:100", "--reuse"]);
     assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
     let rows = harness::records::read_records(&run.join("frames.csv")).unwrap().len();
     assert!(rows > 0 && run.join("summary.json").is_file());
     // The same again: kept, nothing appended.
-    let again = eval("1:100");
+    let again = eval(&["--frames", "1:100", "--reuse"]);
     let err = String::from_utf8_lossy(&again.stderr);
     assert!(again.status.success() && err.contains("kept"), "{err}");
     assert_eq!(
@@ -190,7 +190,7 @@ fn eval_reuse_keeps_a_finished_run_and_tracks_again_when_the_configuration_chang
         rows
     );
     // Another frame range: tracked again from the start, the field named.
-    let other = eval("1:1");
+    let other = eval(&["--frames", "1:1", "--reuse"]);
     let err = String::from_utf8_lossy(&other.stderr);
     assert!(other.status.success() && err.contains("`frames."), "{err}");
     assert_eq!(
@@ -198,26 +198,7 @@ fn eval_reuse_keeps_a_finished_run_and_tracks_again_when_the_configuration_chang
         1
     );
     // Without --reuse or --resume an existing run is refused, and its summary stays.
-    let plain = pixtrack()
-        .args([
-            "eval",
-            "--method",
-            "hold",
-            "--mode",
-            "rgb",
-            "--objects",
-            "009_gelatin_box",
-            "--videos",
-            "0000",
-        ])
-        .arg("--dataset")
-        .arg(&root)
-        .arg("--ycb-root")
-        .arg(&root)
-        .arg("--out")
-        .arg(&run)
-        .output()
-        .unwrap();
+    let plain = eval(&[]);
     assert!(!plain.status.success() && String::from_utf8_lossy(&plain.stderr).contains("--reuse"));
     assert!(run.join("summary.json").is_file());
 }
