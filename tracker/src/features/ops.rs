@@ -16,39 +16,20 @@ pub fn downsample(map: &ChannelMap, stride: u32) -> ChannelMap {
     if w == 0 || h == 0 {
         return out;
     }
+    // The literal channel counts let the compiler specialise the inlined loop for them.
     match c {
-        1 => downsample_rows::<1>(map, s, &mut out),
-        3 => downsample_rows::<3>(map, s, &mut out),
-        _ => downsample_rows_dyn(map, s, &mut out),
+        1 => downsample_rows(map, s, 1, &mut out),
+        3 => downsample_rows(map, s, 3, &mut out),
+        _ => downsample_rows(map, s, c, &mut out),
     }
     out
 }
 
-/// [`downsample`]'s sums for `C` channels (the channel count known to the compiler): per output pixel the block's
-/// pixels are summed row by row, left to right, from 0, then scaled by `1/s²`.
-fn downsample_rows<const C: usize>(map: &ChannelMap, s: usize, out: &mut ChannelMap) {
+/// [`downsample`]'s sums for `c` channels: per output pixel the block's pixels are summed row by row, left to
+/// right, from 0, then scaled by `1/s²`.
+#[inline(always)]
+fn downsample_rows(map: &ChannelMap, s: usize, c: usize, out: &mut ChannelMap) {
     let norm = 1.0 / (s * s) as f32;
-    let (w, src_w) = (out.width, map.width * C);
-    for (y, dst) in out.data.chunks_exact_mut(w * C).enumerate() {
-        for dy in 0..s {
-            let row = &map.data[(y * s + dy) * src_w..][..w * s * C];
-            for (o, block) in dst.chunks_exact_mut(C).zip(row.chunks_exact(s * C)) {
-                let mut acc: [f32; C] = o.try_into().expect("C channels");
-                for p in block.chunks_exact(C) {
-                    for k in 0..C {
-                        acc[k] += p[k];
-                    }
-                }
-                o.copy_from_slice(&acc);
-            }
-        }
-        dst.iter_mut().for_each(|v| *v *= norm);
-    }
-}
-
-/// [`downsample_rows`] for any channel count.
-fn downsample_rows_dyn(map: &ChannelMap, s: usize, out: &mut ChannelMap) {
-    let (c, norm) = (map.channels, 1.0 / (s * s) as f32);
     let (w, src_w) = (out.width, map.width * c);
     for (y, dst) in out.data.chunks_exact_mut(w * c).enumerate() {
         for dy in 0..s {

@@ -128,8 +128,8 @@ impl ChannelMap {
         };
         // The default descriptor's 9 channels with the count known to the compiler (the same arithmetic).
         match self.channels {
-            9 => bilinear_with_grad::<9>(&self.data, &cl, out, du, dv),
-            c => bilinear_with_grad_dyn(&self.data, &cl, c, out, du, dv),
+            9 => bilinear_with_grad(&self.data, &cl, 9, out, du, dv),
+            c => bilinear_with_grad(&self.data, &cl, c, out, du, dv),
         }
         true
     }
@@ -166,33 +166,16 @@ impl ChannelMap {
     }
 }
 
-/// Bilinear values and gradients of `C` channels at the cell `cl` of `d` ([`ChannelMap::sample_with_grad`]).
+/// Bilinear values and gradients of `c` channels at the cell `cl` of `d` ([`ChannelMap::sample_with_grad`]);
+/// inlined, so a literal `c` specialises it.
 #[inline(always)]
-fn bilinear_with_grad<const C: usize>(d: &[f32], cl: &Cell, out: &mut [f64], du: &mut [f64], dv: &mut [f64]) {
+fn bilinear_with_grad(d: &[f32], cl: &Cell, c: usize, out: &mut [f64], du: &mut [f64], dv: &mut [f64]) {
     let (a, b) = (cl.a, cl.b);
-    let p00: &[f32; C] = d[cl.i00..cl.i00 + C].try_into().expect("C channels");
-    let p10: &[f32; C] = d[cl.i10..cl.i10 + C].try_into().expect("C channels");
-    let p01: &[f32; C] = d[cl.i01..cl.i01 + C].try_into().expect("C channels");
-    let p11: &[f32; C] = d[cl.i11..cl.i11 + C].try_into().expect("C channels");
-    let (out, du, dv) = (&mut out[..C], &mut du[..C], &mut dv[..C]);
-    for ch in 0..C {
-        let (v00, v10, v01, v11) = (p00[ch] as f64, p10[ch] as f64, p01[ch] as f64, p11[ch] as f64);
-        let top = (1.0 - a) * v00 + a * v10;
-        let bottom = (1.0 - a) * v01 + a * v11;
-        out[ch] = (1.0 - b) * top + b * bottom;
-        du[ch] = (1.0 - b) * (v10 - v00) + b * (v11 - v01);
-        dv[ch] = bottom - top;
-    }
-}
-
-/// [`bilinear_with_grad`] for any channel count `c`.
-fn bilinear_with_grad_dyn(d: &[f32], cl: &Cell, c: usize, out: &mut [f64], du: &mut [f64], dv: &mut [f64]) {
-    let (a, b) = (cl.a, cl.b);
+    let (p00, p10) = (&d[cl.i00..cl.i00 + c], &d[cl.i10..cl.i10 + c]);
+    let (p01, p11) = (&d[cl.i01..cl.i01 + c], &d[cl.i11..cl.i11 + c]);
+    let (out, du, dv) = (&mut out[..c], &mut du[..c], &mut dv[..c]);
     for ch in 0..c {
-        let v00 = d[cl.i00 + ch] as f64;
-        let v10 = d[cl.i10 + ch] as f64;
-        let v01 = d[cl.i01 + ch] as f64;
-        let v11 = d[cl.i11 + ch] as f64;
+        let (v00, v10, v01, v11) = (p00[ch] as f64, p10[ch] as f64, p01[ch] as f64, p11[ch] as f64);
         let top = (1.0 - a) * v00 + a * v10;
         let bottom = (1.0 - a) * v01 + a * v11;
         out[ch] = (1.0 - b) * top + b * bottom;
@@ -274,7 +257,7 @@ mod tests {
             let (mut b, mut db, mut eb) = ([0.0; 9], [0.0; 9], [0.0; 9]);
             assert!(m.sample_with_grad(u, v, &mut a, &mut da, &mut ea));
             let cl = m.cell(u, v).unwrap();
-            bilinear_with_grad_dyn(&m.data, &cl, 9, &mut b, &mut db, &mut eb);
+            bilinear_with_grad(&m.data, &cl, std::hint::black_box(9), &mut b, &mut db, &mut eb);
             let same = |x: &[f64], y: &[f64]| x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits());
             assert!(same(&a, &b) && same(&da, &db) && same(&ea, &eb), "at ({u}, {v})");
         }
