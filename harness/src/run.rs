@@ -109,6 +109,19 @@ impl Progress for Quiet {
     fn end_track(&self) {}
 }
 
+/// An error when `cfg.out_csv` already holds rows and the run is not a resume (a new run would mix its rows with
+/// them).
+pub fn refuse_existing(cfg: &EvalConfig) -> Result<()> {
+    if !cfg.resume && std::fs::metadata(&cfg.out_csv).is_ok_and(|m| m.is_file() && m.len() > 0) {
+        return Err(HarnessError::Config(format!(
+            "{} exists: pass --resume to continue it, --reuse to keep or continue it when its configuration is this \
+             one's, or remove it",
+            cfg.out_csv.display()
+        )));
+    }
+    Ok(())
+}
+
 /// Runs every job, appending to `cfg.out_csv`. Returns the number of frames scored by this call.
 pub fn run_eval<M: Method>(cfg: &EvalConfig, method: &M, progress: &dyn Progress) -> Result<usize> {
     let classes_path = cfg.dataset.join("image_sets/classes.txt");
@@ -118,12 +131,7 @@ pub fn run_eval<M: Method>(cfg: &EvalConfig, method: &M, progress: &dyn Progress
     } else {
         vec![]
     };
-    if !cfg.resume && cfg.out_csv.is_file() && std::fs::metadata(&cfg.out_csv).map(|m| m.len() > 0).unwrap_or(false) {
-        return Err(HarnessError::Config(format!(
-            "{} exists: pass --resume to continue it, or remove it",
-            cfg.out_csv.display()
-        )));
-    }
+    refuse_existing(cfg)?;
     let mut last: BTreeMap<(String, String), &FrameRecord> = BTreeMap::new();
     for r in &done {
         if r.method == cfg.method && r.mode == cfg.mode.as_str() {

@@ -6,10 +6,10 @@ use datasets::poses::PoseIndex;
 use datasets::root::YcbRoot;
 use harness::protocol::{ProtocolConfig, Reloc};
 use harness::run::{run_eval, shard, EvalConfig, Mode, Progress, TrackJob};
-
-use super::reuse::Reuse;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
+
+use super::reuse::Reuse;
 
 /// Arguments of `pixtrack eval`.
 #[derive(clap::Args)]
@@ -147,6 +147,27 @@ fn parse_range(s: &str) -> anyhow::Result<(u32, u32)> {
     Ok((a, b))
 }
 
+/// The method `--method` names, with its configuration resolved from the arguments.
+enum Planned {
+    /// `hold`.
+    Hold,
+    /// `pixtrack` or `keyframes`.
+    Pixtrack(harness::pixtrack::PixTrackConfig),
+    /// `icp` or `pnp`.
+    Baseline(harness::baselines::BaselineConfig),
+}
+
+impl Planned {
+    fn of(args: &Args) -> anyhow::Result<Self> {
+        Ok(match args.method.as_str() {
+            "hold" => Planned::Hold,
+            "pixtrack" | "keyframes" => Planned::Pixtrack(pixtrack_config(args)?),
+            "icp" | "pnp" => Planned::Baseline(baseline_config(args)?),
+            other => bail!("unknown --method {other} (available: hold, pixtrack, keyframes, icp, pnp)"),
+        })
+    }
+}
+
 /// The pixtrack method's configuration from the arguments (`keyframes` = the static-keyframe ablation).
 fn pixtrack_config(args: &Args) -> anyhow::Result<harness::pixtrack::PixTrackConfig> {
     let mut method_cfg = harness::pixtrack::PixTrackConfig {
@@ -241,26 +262,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .join("+"),
         resume: args.resume,
     };
-    if !["hold", "pixtrack", "keyframes", "icp", "pnp"].contains(&args.method.as_str()) {
-        bail!(
-            "unknown --method {} (available: hold, pixtrack, keyframes, icp, pnp)",
-            args.method
-        );
-    }
     let frames = root.model_frames().ok();
-    let pixtrack_cfg = match args.method.as_str() {
-        "pixtrack" | "keyframes" => Some(pixtrack_config(&args)?),
-        _ => None,
-    };
-    let baseline_cfg = match args.method.as_str() {
-        "icp" | "pnp" => Some(baseline_config(&args)?),
-        _ => None,
-    };
+    let planned = Planned::of(&args)?;
     if args.reuse {
-        let (method, key) = match (&pixtrack_cfg, &baseline_cfg) {
-            (Some(p), _) => (Some(serde_json::to_value(p)?), None),
-            (None, Some(b)) => (Some(serde_json::to_value(b)?), Some("baseline")),
-            _ => (None, None),
+        let (method, key) = match &planned {
+            Planned::Pixtrack(p) => (Some(serde_json::to_value(p)?), None),
+            Planned::Baseline(b) => (Some(serde_json::to_value(b)?), Some("baseline")),
+            Planned::Hold => (None, None),
         };
         match super::reuse::decide(&args.out, &serde_json::to_value(&cfg)?, method.as_ref(), key) {
             Reuse::Keep => {
@@ -287,13 +295,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             Reuse::Fresh(None) => {}
         }
     }
-    if !cfg.resume && std::fs::metadata(&cfg.out_csv).is_ok_and(|m| m.len() > 0) {
-        bail!(
-            "{} exists: pass --resume to continue it, --reuse to keep or continue it when its configuration is this \
-             one's, or remove it",
-            cfg.out_csv.display()
-        );
-    }
+    harness::run::refuse_existing(&cfg)?;
     // summary.json marks a finished run: gone until this one finishes.
     let summary = args.out.join("summary.json");
     if summary.is_file() {
@@ -305,8 +307,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .progress_chars("=> "),
     );
     let progress = Bars { bar };
-    let n = match (args.method.as_str(), pixtrack_cfg, baseline_cfg) {
-        ("hold", _, _) => run_eval(
+    let n = match planned {
+        Planned::Hold => run_eval(
             &cfg,
             &harness::hold::HoldMethod {
                 models_dir: root.models_dir(),
@@ -314,7 +316,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             },
             &progress,
         )?,
-        (_, Some(method_cfg), _) => {
+        Planned::Pixtrack(method_cfg) => {
             let frames = frames
                 .clone()
                 .context("the pixtrack method needs models/model_frames.json in the YCB root")?;
@@ -322,7 +324,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let method = harness::pixtrack::PixTrackMethod::new(root.models_dir(), frames, method_cfg);
             run_eval(&cfg, &method, &progress)?
         }
-        (_, _, Some(bcfg)) => {
+        Planned::Baseline(bcfg) => {
             // written again after the run with the worker's resolved settings
             let planned = serde_json::json!({"baseline": bcfg});
             std::fs::write(args.out.join("method.json"), serde_json::to_string_pretty(&planned)?)?;
@@ -333,7 +335,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             std::fs::write(args.out.join("method.json"), serde_json::to_string_pretty(&out)?)?;
             n
         }
-        (other, _, _) => bail!("unknown --method {other} (available: hold, pixtrack, keyframes, icp, pnp)"),
     };
     progress.bar.finish_and_clear();
     let records = harness::records::read_records(&cfg.out_csv)?;
