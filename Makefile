@@ -234,7 +234,7 @@ nightly: build-release ## fixed subset in both modes vs results/baseline.json ->
 BENCH_TRACKS  ?= 003_cracker_box:0050 004_sugar_box:0049 006_mustard_bottle:0050 021_bleach_cleanser:0051 035_power_drill:0050
 BENCH_FRAMES  ?= 1:100
 BENCH_REPEATS ?= 1
-BENCH_NOTE    ?= Command: \`make bench-track\` (\`pixtrack bench-track --frames $(BENCH_FRAMES) --repeats $(BENCH_REPEATS)\`), commit $(shell git rev-parse --short HEAD), $(shell date -u +%Y-%m-%d), $(shell nproc) CPU cores, load average at start $(shell cut -d' ' -f1-3 /proc/loadavg 2>/dev/null). Twin clips at 640×480, frames $(BENCH_FRAMES), oracle relocalisation; fps = frames / total step time (frame decoding excluded). The machine is shared: timings move with its load.
+BENCH_NOTE    ?= Command: \`make bench-track\` (\`pixtrack bench-track --frames $(BENCH_FRAMES) --repeats $(BENCH_REPEATS)\`), $(shell date -u +%Y-%m-%d), $(shell nproc) CPU cores, load average at start $(shell cut -d' ' -f1-3 /proc/loadavg 2>/dev/null). Twin clips at 640×480, frames $(BENCH_FRAMES), oracle relocalisation; fps = frames / total step time (frame decoding excluded). The machine is shared: timings move with its load.
 
 bench-track: build-release ## tracking fps per object at 640x480 on twin clips, RGB and RGB-D, cache on and off, per-stage split -> results/bench_track.md
 	@if [ -f $(TWIN_OUT)/image_sets/classes.txt ] && $(foreach t,$(BENCH_TRACKS),[ -f work/objects/$(firstword $(subst :, ,$(t)))/manifest.json ] && [ -d $(TWIN_OUT)/data/$(lastword $(subst :, ,$(t))) ] &&) true; then \
@@ -253,7 +253,7 @@ bench-track: build-release ## tracking fps per object at 640x480 on twin clips, 
 BASE_OBJECTS ?= $(PAPER_OBJECTS)
 BASE_FRAMES  ?= 1:100
 BASE_METHODS ?= pixtrack keyframes icp pnp hold
-BASE_NOTE    ?= Twins of the paper's 15 tracks (3 videos per object), frames $(BASE_FRAMES) of each, both modes, by make baselines at commit $(shell git rev-parse --short HEAD) on $(shell nproc) CPU cores ($(shell date -u +%Y-%m-%d)).
+BASE_NOTE    ?= Twins of the paper's 15 tracks (3 videos per object), frames $(BASE_FRAMES) of each, both modes, tabulated by make baselines on $(shell nproc) CPU cores ($(shell date -u +%Y-%m-%d)); the code line below names the builds that tracked the runs.
 
 .PHONY: baselines
 

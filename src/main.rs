@@ -7,7 +7,7 @@ use clap::{Parser, Subcommand};
 
 /// PixTrack-rs: NeRF-template 6-DoF object pose tracking and its YCB-Video evaluation harness.
 #[derive(Parser)]
-#[command(name = "pixtrack", version, about, long_about = None)]
+#[command(name = "pixtrack", version = harness::provenance::VERSION_LINE, about, long_about = None)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

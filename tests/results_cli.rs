@@ -181,10 +181,48 @@ fn eval_reuse_keeps_a_finished_run_and_tracks_again_when_the_configuration_chang
     assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
     let rows = harness::records::read_records(&run.join("frames.csv")).unwrap().len();
     assert!(rows > 0 && run.join("summary.json").is_file());
-    // The same again: kept, nothing appended.
+    // The folder records the build that tracked it.
+    let this = harness::provenance::Code::this_build();
+    let code = harness::provenance::read_run(&run).unwrap().expect("code.json written");
+    assert_eq!(code.builds, vec![this.clone()]);
+    // The same again: kept, nothing appended; told when another build tracked it.
     let again = eval(&["--frames", "1:100", "--reuse"]);
     let err = String::from_utf8_lossy(&again.stderr);
     assert!(again.status.success() && err.contains("kept"), "{err}");
+    assert_eq!(err.contains("this binary is"), !this.same_code(&this), "{err}");
+    let older = harness::provenance::Code {
+        commit: Some("e".repeat(40)),
+        modified: Some(false),
+        ..this.clone()
+    };
+    harness::provenance::record_run(&run, &older, true).unwrap();
+    let again = eval(&["--frames", "1:100", "--reuse"]);
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(
+        again.status.success() && err.contains("kept") && err.contains("tracked by code eeeeeee"),
+        "{err}"
+    );
+    // A table made from the run names that build.
+    let tables = dir.path().join("tables");
+    let table = pixtrack()
+        .args([
+            "table",
+            "--no-plots",
+            "--method",
+            "hold",
+            "--objects",
+            "009_gelatin_box",
+            "--out",
+        ])
+        .arg(&tables)
+        .arg("--ycb-root")
+        .arg(&root)
+        .arg(run.join("frames.csv"))
+        .output()
+        .unwrap();
+    assert!(table.status.success(), "{}", String::from_utf8_lossy(&table.stderr));
+    let md = std::fs::read_to_string(tables.join("paper_table.md")).unwrap();
+    assert!(md.contains("Code: runs tracked by eeeeeee (1 run)"), "{md}");
     assert_eq!(
         harness::records::read_records(&run.join("frames.csv")).unwrap().len(),
         rows

@@ -231,6 +231,10 @@ pub fn bench_track(
 pub fn report_md(rows: &[BenchRow], note: &str) -> String {
     let mut s = String::from("# Tracking speed (`make bench-track`)\n\n");
     s.push_str(note);
+    s.push_str(&format!(
+        "\n\nCode: pixtrack {}.",
+        crate::provenance::Code::this_build().short()
+    ));
     s.push_str("\n\n## Frames per second per object\n\n");
     s.push_str("| object | video | mode | fps cache on | fps cache off | hit rate | median ADD (mm) on / off | ADD < 15 % on / off | relocalizations on / off |\n");
     s.push_str("|---|---|---|---|---|---|---|---|---|\n");

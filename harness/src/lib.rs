@@ -23,6 +23,7 @@ pub mod overlay;
 pub mod pixtrack;
 pub mod plots;
 pub mod protocol;
+pub mod provenance;
 pub mod records;
 pub mod regression;
 pub mod run;

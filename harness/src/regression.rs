@@ -108,11 +108,11 @@ pub fn compare(today: &[Summary], base: &Baseline) -> Vec<Delta> {
     out
 }
 
-/// The dated Markdown report of a comparison.
-pub fn report_md(date: &str, deltas: &[Delta]) -> String {
+/// The dated Markdown report of a comparison; `code` (a line naming the code behind the runs) goes under the verdict.
+pub fn report_md(date: &str, deltas: &[Delta], code: &str) -> String {
     let n_reg = deltas.iter().filter(|d| d.regressed).count();
     let mut out = format!(
-        "# Nightly accuracy report — {date}\n\n**{}** ({n_reg} regressed metrics of {}).\n\n| track | metric | baseline | today | Δ | |\n|---|---|---|---|---|---|\n",
+        "# Nightly accuracy report — {date}\n\n**{}** ({n_reg} regressed metrics of {}).\n\n{code}\n\n| track | metric | baseline | today | Δ | |\n|---|---|---|---|---|---|\n",
         if n_reg == 0 { "PASS" } else { "REGRESSION" },
         deltas.len()
     );
@@ -151,7 +151,7 @@ mod tests {
         let d = compare(&[s(0.85, 2)], &base);
         let reg: Vec<&str> = d.iter().filter(|d| d.regressed).map(|d| d.metric.as_str()).collect();
         assert_eq!(reg, ["add_15", "adds_15", "relocalizations"]);
-        assert!(report_md("2026-12-14", &d).contains("REGRESSION"));
+        assert!(report_md("2026-12-14", &d, "Code: x.").contains("REGRESSION"));
         assert!(
             compare(&[s(0.99, 0)], &base).iter().all(|d| !d.regressed),
             "improvements pass"

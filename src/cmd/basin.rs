@@ -255,12 +255,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     writeln!(
         md,
         "Command: `{}` ({} trials per real case, {} per rendered frame and case on {} frames, seed {}; {minutes:.1} \
-         min on this machine). Every trial: `{}`.\n",
+         min on this machine; code {}). Every trial: `{}`.\n",
         command.join(" "),
         args.trials,
         args.twin_trials,
         args.twin_frames.len(),
         args.seed,
+        harness::provenance::Code::this_build().short(),
         args.trials_csv.display()
     )?;
     writeln!(

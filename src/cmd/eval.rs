@@ -70,7 +70,8 @@ pub struct Args {
     /// Frame range `first:last` (inclusive, 1-based); default: every frame of the video.
     #[arg(long)]
     pub frames: Option<String>,
-    /// Run folder: frames.csv, summary.json, config.json and the BOP CSV go there.
+    /// Run folder: frames.csv, summary.json, config.json, method.json, code.json (the build that tracked it) and
+    /// the BOP CSV go there.
     #[arg(long, default_value = "work/runs/latest")]
     pub out: PathBuf,
     /// Continue a killed run in --out to identical numbers.
@@ -79,7 +80,8 @@ pub struct Args {
     /// Reuse what --out holds when its config.json and method.json match this invocation's: a finished run is
     /// kept (nothing tracked), a partial one continued (as --resume); one made with another configuration (a
     /// changed default included) is tracked again from the start, naming the first field that differs. A code
-    /// change that leaves every configuration field as it was is not detected: remove the folder after one.
+    /// change that leaves every configuration field as it was does not start it again: the message then names
+    /// the build in the folder's code.json and this one; remove the folder when the change alters results.
     #[arg(long, conflicts_with = "resume")]
     pub reuse: bool,
     /// Run only shard i of N (`i/N`, 0-based) of the sorted track list, for cluster job arrays.
@@ -273,15 +275,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         match super::reuse::decide(&args.out, &serde_json::to_value(&cfg)?, method.as_ref(), key) {
             Reuse::Keep => {
                 eprintln!(
-                    "{}: finished with this configuration, kept (--reuse)",
-                    args.out.display()
+                    "{}: finished with this configuration, kept (--reuse){}",
+                    args.out.display(),
+                    super::reuse::code_note(&args.out)?
                 );
                 return Ok(());
             }
             Reuse::Continue => {
                 eprintln!(
-                    "{}: partial run with this configuration, continued (--reuse)",
-                    args.out.display()
+                    "{}: partial run with this configuration, continued (--reuse){}",
+                    args.out.display(),
+                    super::reuse::code_note(&args.out)?
                 );
                 cfg.resume = true;
             }
@@ -302,6 +306,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         std::fs::remove_file(&summary).with_context(|| format!("{}", summary.display()))?;
     }
     std::fs::write(args.out.join("config.json"), serde_json::to_string_pretty(&cfg)?)?;
+    harness::provenance::record_run(&args.out, &harness::provenance::Code::this_build(), !cfg.resume)?;
     let bar = ProgressBar::new(0).with_style(
         ProgressStyle::with_template("{msg:32} [{bar:40}] {pos}/{len} frames {per_sec} eta {eta}")?
             .progress_chars("=> "),

@@ -63,6 +63,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         rows.extend(harness::records::read_records(&csv)?);
     }
     let merged = harness::records::merge_records(rows)?;
+    // The builds that tracked the inputs (their folders' code.json), each once, in input order.
+    let mut builds = Vec::new();
+    for input in &args.inputs {
+        let dir = if input.is_dir() {
+            input.as_path()
+        } else {
+            input.parent().unwrap_or(Path::new("."))
+        };
+        for b in harness::provenance::read_run(dir)?
+            .map(|rc| rc.builds)
+            .unwrap_or_default()
+        {
+            if !builds.contains(&b) {
+                builds.push(b);
+            }
+        }
+    }
     let out_csv = args.out.join("frames.csv");
     if out_csv.exists() {
         bail!("{}: exists; merge into a new folder", out_csv.display());
@@ -73,6 +90,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         w.write(r)?;
     }
     let summaries = write_run_outputs(&args.out, &merged, frames.as_ref())?;
+    if !builds.is_empty() {
+        harness::provenance::write_run(&args.out, &harness::provenance::RunCode { builds })?;
+    }
     eprintln!(
         "{} rows from {} inputs merged into {}",
         merged.len(),

@@ -48,15 +48,45 @@ fn today() -> String {
     format!("{y:04}-{m:02}-{d:02}")
 }
 
+/// The history CSV's header: `code` names the builds that tracked the night's runs (`abc1234`, `abc1234+modified`,
+/// `unknown`; several joined by `;`).
+const HISTORY_HEADER: &str = "date,track,metric,value,baseline,regressed,code";
+
+/// A history written before it had the `code` column gets it, empty on the old rows (nothing else changes).
+fn upgrade_history(path: &std::path::Path) -> anyhow::Result<()> {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return Ok(());
+    };
+    let mut lines = text.lines();
+    match lines.next() {
+        Some("date,track,metric,value,baseline,regressed") => {
+            let mut out = format!("{HISTORY_HEADER}\n");
+            for l in lines.filter(|l| !l.is_empty()) {
+                out.push_str(l);
+                out.push_str(",\n");
+            }
+            std::fs::write(path, out).with_context(|| format!("{}", path.display()))?;
+            Ok(())
+        }
+        Some(HISTORY_HEADER) | None => Ok(()),
+        Some(other) => bail!(
+            "{}: unknown history header `{other}` (expected `{HISTORY_HEADER}`)",
+            path.display()
+        ),
+    }
+}
+
 /// Runs the comparison.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let frames = YcbRoot::discover(args.ycb_root.as_deref())?.model_frames()?;
     let (records, summaries) = harness::summary::summarize_csvs(&args.csv, &frames)?;
     let date = today();
+    let code_line = harness::provenance::runs_line(&args.csv)?;
+    let code = harness::provenance::runs_short(&args.csv)?;
     if args.update_baseline {
         let b = Baseline::from_summaries(
             &summaries,
-            &format!("made by `pixtrack nightly --update-baseline` on {date}"),
+            &format!("made by `pixtrack nightly --update-baseline` on {date} from runs tracked by code {code}"),
         );
         std::fs::write(&args.baseline, serde_json::to_string_pretty(&b)?)
             .with_context(|| format!("{}", args.baseline.display()))?;
@@ -72,7 +102,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let base: Baseline = serde_json::from_str(&text).with_context(|| format!("{}", args.baseline.display()))?;
     let deltas = compare(&summaries, &base);
     std::fs::create_dir_all(&args.report_dir)?;
-    let mut report = report_md(&date, &deltas);
+    let mut report = report_md(&date, &deltas, &code_line);
     if !args.no_plots {
         // Tonight's pictures beside the report: per-frame ADD of each track and the accuracy curves.
         let pic_dir = args.report_dir.join(&date);
@@ -91,14 +121,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let report_path = args.report_dir.join(format!("{date}.md"));
     std::fs::write(&report_path, &report)?;
     let hist = args.report_dir.join("history.csv");
+    upgrade_history(&hist)?;
     let fresh = !hist.exists();
-    let mut h = std::fs::OpenOptions::new().create(true).append(true).open(&hist)?;
+    let mut h = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&hist)
+        .with_context(|| format!("{}", hist.display()))?;
     if fresh {
-        writeln!(h, "date,track,metric,value,baseline,regressed")?;
+        writeln!(h, "{HISTORY_HEADER}")?;
     }
     for d in &deltas {
         let b = d.baseline.map(|b| b.to_string()).unwrap_or_default();
-        writeln!(h, "{date},{},{},{},{b},{}", d.key, d.metric, d.today, d.regressed)?;
+        writeln!(
+            h,
+            "{date},{},{},{},{b},{},{code}",
+            d.key, d.metric, d.today, d.regressed
+        )?;
     }
     print!("{report}");
     let n = deltas.iter().filter(|d| d.regressed).count();
@@ -106,4 +145,30 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bail!("{n} metrics regressed (report: {})", report_path.display());
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_old_history_gets_the_code_column_and_a_new_one_is_left_alone() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("history.csv");
+        upgrade_history(&p).unwrap();
+        assert!(!p.exists(), "no file, nothing written");
+        std::fs::write(
+            &p,
+            "date,track,metric,value,baseline,regressed\n2026-12-14,t,add_15,1,1,false\n",
+        )
+        .unwrap();
+        upgrade_history(&p).unwrap();
+        let text = std::fs::read_to_string(&p).unwrap();
+        assert_eq!(text, format!("{HISTORY_HEADER}\n2026-12-14,t,add_15,1,1,false,\n"));
+        upgrade_history(&p).unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), text, "upgraded once");
+        std::fs::write(&p, "when,what\n").unwrap();
+        let e = upgrade_history(&p).unwrap_err().to_string();
+        assert!(e.contains("history.csv") && e.contains("when,what"), "{e}");
+    }
 }

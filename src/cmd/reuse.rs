@@ -3,8 +3,9 @@
 //!
 //! The make targets that skip finished runs (`paper-table`, `baselines`) used to test only that `summary.json`
 //! existed, so after a change of a default (say an LM tolerance) they re-tabulated the old poses without a word.
-//! A change of the code that leaves every configuration field as it was is not seen here: remove the folder (or
-//! choose another `RUNS=`) after such a change.
+//! A change of the code that leaves every configuration field as it was does not make a run start again: the
+//! folder's `code.json` says which build tracked it, and [`code_note`] says so when it is not this one (remove
+//! the folder, or choose another `RUNS=`, when such a change alters results).
 
 use serde_json::Value;
 use std::path::Path;
@@ -99,6 +100,27 @@ pub fn decide(out: &Path, run_config: &Value, method: Option<&Value>, method_key
     }
 }
 
+/// What `--reuse` adds to its message about a kept or continued run: nothing when the folder's last build is
+/// known to be this code, else which build tracked it and which one this is.
+pub fn code_note(out: &Path) -> anyhow::Result<String> {
+    use harness::provenance::{read_run, Code};
+    let this = Code::this_build();
+    let last = read_run(out)?.and_then(|rc| rc.builds.last().cloned());
+    Ok(match last {
+        Some(b) if b.same_code(&this) => String::new(),
+        Some(b) => format!(
+            "; tracked by code {}, this binary is {} (remove the folder if the code change alters results)",
+            b.short(),
+            this.short()
+        ),
+        None => format!(
+            "; the folder does not record which code tracked it (no {}), this binary is {}",
+            harness::provenance::CODE_FILE,
+            this.short()
+        ),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -164,5 +186,26 @@ mod tests {
         );
         // Methods without a method file (hold) compare the run configuration only.
         assert_eq!(decide(out, &run, None, None), Reuse::Keep);
+    }
+
+    #[test]
+    fn a_kept_run_says_when_other_code_tracked_it() {
+        use harness::provenance::{record_run, Code};
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path();
+        assert!(code_note(out).unwrap().contains("does not record"));
+        let older = Code {
+            version: "0.0.9".into(),
+            commit: Some("c".repeat(40)),
+            modified: Some(false),
+        };
+        record_run(out, &older, true).unwrap();
+        let note = code_note(out).unwrap();
+        assert!(note.contains("tracked by code ccccccc"), "{note}");
+        let this = Code::this_build();
+        record_run(out, &this, true).unwrap();
+        let note = code_note(out).unwrap();
+        // Silent only when this build is known to be unmodified code of a known commit.
+        assert_eq!(note.is_empty(), this.same_code(&this), "{note}");
     }
 }

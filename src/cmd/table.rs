@@ -53,10 +53,11 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let frames = YcbRoot::discover(args.ycb_root.as_deref())?.model_frames()?;
     let (records, s) = harness::summary::summarize_csvs(&args.csv, &frames)?;
+    let code = harness::provenance::runs_line(&args.csv)?;
     if let Some(path) = &args.baselines {
         let order = ["pixtrack", "keyframes", "icp", "pnp", "hold"];
         let md = format!(
-            "# Baselines on the same frames\n\n{}\n\nSame frames, same protocol (GT start, oracle relocalisation at \
+            "# Baselines on the same frames\n\n{}\n\n{code}\n\nSame frames, same protocol (GT start, oracle relocalisation at \
              10 cm / 10°); ADD columns: fraction of frames below 15 % / 20 % of the diameter; fps measured in the same \
              run on the same machine; last column: {} fps ÷ the row's fps (above 1: {} is faster).\n\n{}",
             args.note.join("\n\n"),
@@ -87,7 +88,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         };
         let notes: String = args.note.iter().map(|n| format!("{n}\n\n")).collect();
         let md = format!(
-            "# Method and ablation comparison\n\n{notes}Same frames, same run protocol (GT start, oracle relocalisation \
+            "# Method and ablation comparison\n\n{notes}{code}\n\nSame frames, same run protocol (GT start, oracle relocalisation \
              at 10 cm / 10°). ADD columns: fraction of frames below 15 % / 20 % of the diameter.\n\n{}\n{}{curves}",
             harness::table::compare_table_md(&s),
             harness::table::detail_table_md(&s)
@@ -117,7 +118,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let md = format!(
         "# Table 1 layout — {}\n\nFraction of frames with ADD / ADD-S below 15 % and 20 % of the object diameter \
-         (every frame counts; failed frames are failures).\n\n{}\n## Details\n\n{}{curves}",
+         (every frame counts; failed frames are failures).\n\n{code}\n\n{}\n## Details\n\n{}{curves}",
         args.method,
         harness::table::paper_table_md(&s, &args.method, &args.objects, reference.as_ref()),
         harness::table::detail_table_md(&s)
