@@ -235,6 +235,52 @@ pub struct MaskConfig {
     /// opacity at the previous pose (≥ `min_opacity`), dilated by `r` full-resolution pixels, covers it (features
     /// elsewhere become 0); `None` samples the whole query.
     pub query_mask_radius: Option<f64>,
+    /// Occlusion from the features when no depth occlusion mask applies (RGB, or `occlusion` off): see
+    /// [`FeatureOutliers`]. `None` = off.
+    pub feature_outliers: Option<FeatureOutliers>,
+}
+
+/// An occlusion mask from the features alone, for frames without depth: at the start of a level, a point whose
+/// feature residual there has a norm above `threshold` is an outlier, and points are left out (weight 0 for the
+/// level) where outliers make up at least `min_fraction` of the points projecting into the same
+/// `cell_px` × `cell_px` full-resolution cell (its 3 × 3 cells pooled). An occluder covers a contiguous patch of the
+/// object, so its points disagree together; a misaligned texture edge gives thin lines of large residuals, which
+/// the pooling leaves in.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FeatureOutliers {
+    /// Residual norm above which a point is an outlier (normalised-feature units; features have norm ≤ 1, so
+    /// residual norms lie in 0–2).
+    pub threshold: f64,
+    /// Cell side, full-resolution pixels.
+    pub cell_px: f64,
+    /// Fraction of outliers among the pooled cells' points from which the cell's points are left out.
+    pub min_fraction: f64,
+    /// Fewest points in the pooled cells for a decision (fewer: the points are kept).
+    pub min_points: usize,
+    /// The mask is not applied at the coarsest this-many optimised levels (their start is the least reliable).
+    pub skip_levels: usize,
+    /// The residuals are taken at the pyramid level of this stride (the coarsest level if there is none), whatever
+    /// level is being optimised: on fine levels a textureless surface's normalised features are mostly noise, and
+    /// its residuals there are as large as an occluder's (measured on twin 0055, `results/basin_notes.md`).
+    pub test_stride: u32,
+    /// Leave out only points that are outliers themselves (in an outlier neighbourhood); `false` leaves out every
+    /// point of such a neighbourhood.
+    pub own_outlier: bool,
+}
+
+impl Default for FeatureOutliers {
+    fn default() -> Self {
+        FeatureOutliers {
+            threshold: 0.5,
+            cell_px: 8.0,
+            min_fraction: 0.5,
+            min_points: 8,
+            skip_levels: 1,
+            test_stride: 2,
+            own_outlier: true,
+        }
+    }
 }
 
 impl Default for MaskConfig {
@@ -250,6 +296,7 @@ impl Default for MaskConfig {
             silhouette_margin: 3.0,
             silhouette_margin_max_px: Some(12.0),
             query_mask_radius: None,
+            feature_outliers: None,
         }
     }
 }
@@ -260,6 +307,13 @@ impl Default for MaskConfig {
 pub struct AlignConfig {
     /// Barron scale c of the feature residual (normalised-feature units; features have norm ≤ 1).
     pub feature_robust_scale: f64,
+    /// Barron shape α of the feature residual's robust cost ([`super::robust::barron`]): 0 (Cauchy, PixLoc's and
+    /// the default) or negative (redescending, so that occluders, which RGB has no depth to find, pull less).
+    /// Applies at the finest `feature_robust_alpha_levels` levels; the coarser ones keep α = 0 (their residuals
+    /// are large while the start is far off, and a redescending cost there would ignore the points that bring it in).
+    pub feature_robust_alpha: f64,
+    /// See `feature_robust_alpha` (0 = none of the levels).
+    pub feature_robust_alpha_levels: usize,
     /// Levenberg–Marquardt settings.
     pub lm: LmConfig,
     /// The depth term.
@@ -334,6 +388,8 @@ impl Default for AlignConfig {
     fn default() -> Self {
         AlignConfig {
             feature_robust_scale: 0.1,
+            feature_robust_alpha: 0.0,
+            feature_robust_alpha_levels: 2,
             lm: LmConfig::default(),
             depth: DepthConfig::default(),
             masks: MaskConfig::default(),

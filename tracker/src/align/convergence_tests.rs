@@ -290,11 +290,18 @@ fn cost_gradient_is_consistent_with_cost_incl_depth() {
     cfg.depth.gradient = DepthGradient::Query;
     let (_s, query, pose, prep) = gradient_case(&cfg, 61);
     let w = prep.weights.clone();
-    for level in 0..prep.strides.len() {
+    // Cauchy (α = 0) on every level, then a redescending cost on every level (`feature_robust_alpha`).
+    let mut redescending = cfg.clone();
+    redescending.feature_robust_alpha = -2.0;
+    redescending.feature_robust_alpha_levels = prep.strides.len();
+    for (cfg, level) in [&cfg, &redescending]
+        .into_iter()
+        .flat_map(|c| (0..prep.strides.len()).map(move |l| (c, l)))
+    {
         let pts = super::residuals::participating(&prep, level, &w, 0.0);
         let at = |xi: &crate::lie::Tangent| {
             let p = crate::lie::left_perturb(xi, &pose);
-            super::residuals::accumulate(&p, &prep, &query, level, &pts, &w, &cfg, true, None)
+            super::residuals::accumulate(&p, &prep, &query, level, &pts, &w, cfg, true, None)
         };
         let n0 = at(&crate::lie::Tangent::zeros());
         assert!(n0.valid_depth > 100);
@@ -331,6 +338,65 @@ fn occlusion_mask_helps_with_an_occluder() {
     );
     assert!(t_off.reports.iter().all(|r| r.points_occluded == 0));
     assert!(r_on >= 0.9 && r_on > r_off, "mask on {r_on}, off {r_off}");
+}
+
+#[test]
+fn feature_outlier_mask_finds_an_occluder_without_depth() {
+    // The occluder of the RGB-D test above, in RGB: no depth says where it is, the features must.
+    let occ = Occluder {
+        min: Vector3::new(-0.2, -0.2, 0.37),
+        max: Vector3::new(-0.02, 0.2, 0.38),
+    };
+    let s = setup(Some(occ));
+    let ext = GradientExtractor::default();
+    let mut on = AlignConfig::default();
+    on.masks.feature_outliers = Some(FeatureOutliers::default());
+    let mut off = on.clone();
+    off.masks.feature_outliers = None;
+    let t_on = run_trials(&s, &ext, &on, false, 30, 4);
+    let t_off = run_trials(&s, &ext, &off, false, 30, 4);
+    let r_on = summary("RGB occluded, feature outliers on", &t_on, 0.002, 0.2);
+    let r_off = summary("RGB occluded, feature outliers off", &t_off, 0.002, 0.2);
+    let removed = |t: &Trials| -> Vec<usize> {
+        t.reports
+            .iter()
+            .map(|r| r.levels.last().and_then(|l| l.feature_outliers).unwrap_or(0))
+            .collect()
+    };
+    // About a quarter of the visible points are behind the occluder.
+    let visible = t_on.reports[0].points_visible;
+    assert!(
+        removed(&t_on).iter().all(|&n| n > visible / 10),
+        "the mask must remove the occluded points: {:?} of {visible}",
+        removed(&t_on)
+    );
+    assert!(t_off
+        .reports
+        .iter()
+        .all(|r| r.levels.iter().all(|l| l.feature_outliers.is_none())));
+    // The coarsest level runs without it (skip_levels 1).
+    assert!(t_on.reports.iter().all(|r| r.levels[0].feature_outliers.is_none()));
+    // Both converge; the occluder's texture pulls the unmasked estimate farther off.
+    let (m_on, m_off) = (t_on.median_t(), t_off.median_t());
+    assert!(
+        r_on >= 0.9 && m_on < 0.9 * m_off,
+        "mask on {r_on} ({m_on} m), off {r_off} ({m_off} m)"
+    );
+    // Without an occluder it leaves (almost) every point in.
+    let clear = setup(None);
+    let t_clear = run_trials(&clear, &ext, &on, false, 10, 5);
+    let frac = t_clear
+        .reports
+        .iter()
+        .map(|r| r.levels.last().and_then(|l| l.feature_outliers).unwrap_or(0) as f64 / r.points_visible as f64)
+        .fold(0.0, f64::max);
+    assert!(frac < 0.05, "unoccluded: at most {frac:.3} of the points left out");
+    // With depth the depth's own occlusion mask applies instead.
+    let t_rgbd = run_trials(&s, &ext, &on, true, 3, 4);
+    assert!(t_rgbd
+        .reports
+        .iter()
+        .all(|r| r.levels.iter().all(|l| l.feature_outliers.is_none())));
 }
 
 #[test]

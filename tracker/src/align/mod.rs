@@ -33,7 +33,9 @@ pub mod solve;
 pub mod synthetic;
 
 pub use cache::{CacheConfig, CacheStats, CachedRenderer, ReferenceCache};
-pub use config::{AlignConfig, AxialNoise, DepthConfig, DepthGradient, LmConfig, MaskConfig, MotionPrior};
+pub use config::{
+    AlignConfig, AxialNoise, DepthConfig, DepthGradient, FeatureOutliers, LmConfig, MaskConfig, MotionPrior,
+};
 pub use multi::{refine_all, ObjectState};
 pub use nerf_renderer::{view_from_render, BakedGridRenderer};
 pub use optimizer::{align, AlignError};

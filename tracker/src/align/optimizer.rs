@@ -24,7 +24,7 @@ use std::time::Instant;
 use geometry::Pose;
 use nalgebra::Point3;
 
-use super::config::{AlignConfig, MotionPrior};
+use super::config::{AlignConfig, FeatureOutliers, MotionPrior};
 use super::query::QueryFrame;
 use super::reference::PreparedReference;
 use super::report::{AlignReport, LevelReport, Termination};
@@ -141,6 +141,74 @@ pub fn median_depth_offset(
     d[d.len() / 2]
 }
 
+/// Weights after the feature-outlier mask ([`FeatureOutliers`]) at `level` and `pose`, and the number of points it
+/// removed. Points that cannot be projected or sampled are kept as they are (the residuals' own penalty handles
+/// them).
+pub fn feature_outlier_weights(
+    prep: &PreparedReference,
+    query: &QueryFrame,
+    level: usize,
+    pose: &Pose,
+    weights: &[f64],
+    fo: &FeatureOutliers,
+) -> (Vec<f64>, usize) {
+    use std::collections::HashMap;
+    let map = &query.features.levels[level].map;
+    let kl = query.level_k(level);
+    let stride = prep.strides[level] as f64;
+    let c = prep.channels;
+    let cell = fo.cell_px.max(1.0);
+    let thr2 = fo.threshold * fo.threshold;
+    let mut val = vec![0.0; c];
+    let mut at: Vec<Option<(i64, i64, bool)>> = vec![None; weights.len()];
+    let mut counts: HashMap<(i64, i64), (usize, usize)> = HashMap::new();
+    for i in 0..weights.len() {
+        if weights[i] <= 0.0 || !prep.valid[level][i] {
+            continue;
+        }
+        let p_cam = pose * prep.points_obj[i];
+        let Some(px) = project(&kl, &p_cam) else {
+            continue;
+        };
+        if !map.sample(px.x, px.y, &mut val) {
+            continue;
+        }
+        let fref = &prep.features[level][i * c..(i + 1) * c];
+        let s: f64 = val.iter().zip(fref).map(|(q, r)| (q - *r as f64).powi(2)).sum();
+        let key = (
+            (px.x * stride / cell).floor() as i64,
+            (px.y * stride / cell).floor() as i64,
+        );
+        let outlier = s > thr2;
+        at[i] = Some((key.0, key.1, outlier));
+        let e = counts.entry(key).or_default();
+        e.0 += 1;
+        e.1 += outlier as usize;
+    }
+    let mut w = weights.to_vec();
+    let mut removed = 0;
+    for (i, key) in at.iter().enumerate() {
+        let Some((cx, cy, outlier)) = *key else { continue };
+        if fo.own_outlier && !outlier {
+            continue;
+        }
+        let (mut total, mut out) = (0, 0);
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                if let Some((t, o)) = counts.get(&(cx + dx, cy + dy)) {
+                    total += t;
+                    out += o;
+                }
+            }
+        }
+        if total >= fo.min_points.max(1) && out as f64 >= fo.min_fraction * total as f64 {
+            w[i] = 0.0;
+            removed += 1;
+        }
+    }
+    (w, removed)
+}
+
 /// Aligns the prepared reference to the query frame starting from `init`.
 pub fn align(
     prep: &PreparedReference,
@@ -185,6 +253,16 @@ pub fn align(
         } else {
             occlusion_weights(prep, query, &pose, cfg).0
         };
+        // Without the depth's occlusion mask, occluders may be found from the features.
+        let depth_masks = query.depth.is_some() && cfg.masks.occlusion;
+        let (weights, outliers) = match &cfg.masks.feature_outliers {
+            Some(fo) if !depth_masks && rank >= fo.skip_levels => {
+                let test_level = prep.strides.iter().position(|&s| s == fo.test_stride).unwrap_or(0);
+                let (w, removed) = feature_outlier_weights(prep, query, test_level, &pose, &weights, fo);
+                (w, Some(removed))
+            }
+            _ => (weights, None),
+        };
         // The prior is for the direction RGB cannot see (along the viewing ray); a depth term observes it.
         let has_depth = query.depth.is_some() && cfg.depth.active();
         let prior = cfg
@@ -204,7 +282,9 @@ pub fn align(
         } else {
             cfg.lm.coarse_step_tol_scale.max(1.0)
         };
-        let (new_pose, report) = optimize_level(prep, query, level, &weights, &pose, cap, tol_scale, cfg, prior, range);
+        let (new_pose, mut report) =
+            optimize_level(prep, query, level, &weights, &pose, cap, tol_scale, cfg, prior, range);
+        report.feature_outliers = outliers;
         pose = new_pose;
         levels.push(report);
     }
@@ -294,6 +374,7 @@ fn optimize_level(
         termination: Termination::TooFewPoints,
         seconds: 0.0,
         feature_range_m: range.map(|r| r.offset),
+        feature_outliers: None,
     };
     let mut pose = *init;
     let mut offset = range.map_or(0.0, |r| r.offset);

@@ -61,6 +61,10 @@ pub struct LevelReport {
     /// a positive δ). `None` where the level ran without it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub feature_range_m: Option<f64>,
+    /// With `masks.feature_outliers` applied at this level: the points it left out (at the level's start pose).
+    /// `None` where it did not run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub feature_outliers: Option<usize>,
 }
 
 /// The result of aligning one object in one frame.

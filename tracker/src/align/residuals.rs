@@ -3,7 +3,8 @@
 //! # Contract
 //! For every prepared point `i` with weight `w_i > 0` and a reference feature at this level, `p_cam = T·p_obj,i`:
 //! - **Feature term:** `r_i = F_q(π_l(p_cam)) − F_ref,i` (C-vector, level camera `π_l`),
-//!   `J_i = ∇F_q · J_px_xi` (C×6, `∇F_q` the C×2 bilinear gradient), cost `w_i ρ_c(‖r_i‖²)`.
+//!   `J_i = ∇F_q · J_px_xi` (C×6, `∇F_q` the C×2 bilinear gradient), cost `w_i ρ_c(‖r_i‖²)` (Barron shape
+//!   `feature_robust_alpha` at the finest `feature_robust_alpha_levels` levels, α = 0 elsewhere).
 //! - **Depth term** (frame has depth, `depth.enabled`, weight λ_d > 0; `coarse_weight` on all but the finest
 //!   level), at full resolution:
 //!   `r_d = (D_q(π(p_cam)) − z)/σ_d` with `J_d = (∇D_q · J_px_xi − ∂z/∂ξ)/σ_d`, `∂z/∂ξ = [0, 0, 1, y, −x, 0]`;
@@ -35,7 +36,7 @@ use nalgebra::{Matrix2, Matrix2x6, Matrix6, Point3, RowVector6, Vector2, Vector6
 use super::config::{AlignConfig, AxialNoise, DepthGradient};
 use super::query::QueryFrame;
 use super::reference::PreparedReference;
-use super::robust::{barron0, barron0_weight};
+use super::robust::{barron, barron0, barron0_weight, barron_weight};
 use crate::lie::camera::{project_with_jacobian, J_px_xi};
 use crate::lie::sample::DepthInvalid;
 use crate::lie::se3::J_T;
@@ -253,6 +254,12 @@ impl Ctx<'_> {
         let kl = query.level_k(level);
         let c = prep.channels;
         let cf = self.cfg.feature_robust_scale;
+        let n_levels = query.features.levels.len();
+        let alpha = if level + self.cfg.feature_robust_alpha_levels >= n_levels {
+            self.cfg.feature_robust_alpha
+        } else {
+            0.0
+        };
         let depth = query.depth.as_ref().filter(|_| dc.active());
         let (mut val, mut du, mut dv) = (vec![0.0; c], vec![0.0; c], vec![0.0; c]);
         let mut out = Normal::zero();
@@ -260,7 +267,7 @@ impl Ctx<'_> {
         // per-point updates then cost about a third of full 6×6 products.
         let mut hu = [0.0f64; 21];
         let mut gv = [0.0f64; 6];
-        let feature_penalty = barron0(4.0, cf);
+        let feature_penalty = barron(4.0, cf, alpha);
         let jump = dc.max_discontinuity / dc.sigma;
         let depth_penalty = dc.weight * barron0(jump * jump, dc.robust_scale);
         for &i in points {
@@ -289,10 +296,10 @@ impl Ctx<'_> {
                         b += gr * r;
                     }
                 }
-                out.cost += w * barron0(s, cf);
+                out.cost += w * barron(s, cf, alpha);
                 out.valid_features += 1;
                 if derivatives {
-                    let rw = w * barron0_weight(s, cf);
+                    let rw = w * barron_weight(s, cf, alpha);
                     let (gw, bw) = (gram * rw, b * rw);
                     add_feature_point(&mut hu, &mut gv, &jpx, &gw, &bw);
                     if self.range.is_some() {

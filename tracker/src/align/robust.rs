@@ -24,9 +24,59 @@ pub fn barron0_weight(s: f64, c: f64) -> f64 {
     1.0 / (1.0 + s / (2.0 * c * c))
 }
 
+/// Barron's general loss at shape `alpha` with the same scaling (`ρ(s) ≈ s` near 0): with `b = |α − 2|`,
+/// `ρ(s) = 2c²·(b/α)·((1 + s/(b c²))^{α/2} − 1)`, `ρ'(s) = (1 + s/(b c²))^{α/2 − 1}`; `alpha = 0` is
+/// [`barron0`] exactly. `α < 0` redescends: at `α = −2` (Geman–McClure) a residual of 10 c pulls about 13× less
+/// than at `α = 0`, where the influence `ρ'(s)·x` of a gross outlier decays only like `2c²/x`.
+#[inline]
+pub fn barron(s: f64, c: f64, alpha: f64) -> f64 {
+    if alpha == 0.0 {
+        return barron0(s, c);
+    }
+    let b = (alpha - 2.0).abs();
+    2.0 * c * c * (b / alpha) * ((s / (b * c * c)).ln_1p() * (alpha / 2.0)).exp_m1()
+}
+
+/// `ρ'(s)` of [`barron`], the IRLS weight.
+#[inline]
+pub fn barron_weight(s: f64, c: f64, alpha: f64) -> f64 {
+    if alpha == 0.0 {
+        return barron0_weight(s, c);
+    }
+    let b = (alpha - 2.0).abs();
+    ((s / (b * c * c)).ln_1p() * (alpha / 2.0 - 1.0)).exp()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_general_loss_matches_barrons_formula_its_derivative_and_the_alpha_0_case() {
+        for &alpha in &[-2.0, -1.0, 1.0] {
+            for &c in &[0.1, 1.0] {
+                for &x in &[0.0, 0.01, 0.1, 0.5, 2.0, 10.0] {
+                    let s: f64 = x * x;
+                    let b = (alpha - 2.0f64).abs();
+                    let barron_eq1 = b / alpha * (((x / c) * (x / c) / b + 1.0).powf(alpha / 2.0) - 1.0);
+                    assert!((barron(s, c, alpha) - 2.0 * c * c * barron_eq1).abs() < 1e-12 * (1.0 + s));
+                    let h = 1e-7 * (c * c + s);
+                    let lo = (s - h).max(0.0);
+                    let num = (barron(s + h, c, alpha) - barron(lo, c, alpha)) / (s + h - lo);
+                    let w = barron_weight(s, c, alpha);
+                    assert!((num - w).abs() < 1e-5 * w, "α={alpha} c={c} x={x}: {num} vs {w}");
+                }
+            }
+        }
+        for &s in &[0.0, 1e-4, 0.3, 4.0] {
+            assert_eq!(barron(s, 0.1, 0.0), barron0(s, 0.1));
+            assert_eq!(barron_weight(s, 0.1, 0.0), barron0_weight(s, 0.1));
+        }
+        // A residual of 10 c: Geman–McClure pulls about 13× less than Cauchy.
+        let (s, c) = (1.0, 0.1);
+        let ratio = barron_weight(s, c, 0.0) / barron_weight(s, c, -2.0);
+        assert!((12.0..14.0).contains(&ratio), "{ratio}");
+    }
 
     #[test]
     fn matches_barron_formula_and_its_derivative() {
