@@ -49,6 +49,15 @@ impl Code {
         }
     }
 
+    /// A build nobody recorded (frames tracked before `code.json` existed).
+    pub fn unrecorded() -> Code {
+        Code {
+            version: "unknown".into(),
+            commit: None,
+            modified: None,
+        }
+    }
+
     /// Short form for tables and logs: `abc1234`, `abc1234+modified`, or `unknown`.
     pub fn short(&self) -> String {
         match &self.commit {
@@ -94,12 +103,15 @@ pub fn read_run(dir: &Path) -> crate::Result<Option<RunCode>> {
 }
 
 /// Records `build` as having tracked into `dir`: the only build when `fresh` (the run starts from its first
-/// frame), else appended unless it is the last one listed.
+/// frame), else appended unless it is the last one listed. A folder continued without a record (its frames were
+/// tracked before builds were recorded) lists an unknown build first.
 pub fn record_run(dir: &Path, build: &Code, fresh: bool) -> crate::Result<RunCode> {
     let mut rc = if fresh {
         RunCode { builds: Vec::new() }
     } else {
-        read_run(dir)?.unwrap_or(RunCode { builds: Vec::new() })
+        read_run(dir)?.unwrap_or(RunCode {
+            builds: vec![Code::unrecorded()],
+        })
     };
     if rc.builds.last() != Some(build) {
         rc.builds.push(build.clone());
@@ -232,6 +244,13 @@ mod tests {
             "continued by another build: both listed once"
         );
         assert_eq!(read_run(dir.path()).unwrap(), Some(rc));
+        let old = tempfile::tempdir().unwrap();
+        let continued = record_run(old.path(), &a, false).unwrap();
+        assert_eq!(
+            continued.builds,
+            vec![Code::unrecorded(), a.clone()],
+            "frames from before the record"
+        );
         assert_eq!(
             record_run(dir.path(), &a, true).unwrap().builds,
             vec![a.clone()],

@@ -306,7 +306,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         std::fs::remove_file(&summary).with_context(|| format!("{}", summary.display()))?;
     }
     std::fs::write(args.out.join("config.json"), serde_json::to_string_pretty(&cfg)?)?;
-    harness::provenance::record_run(&args.out, &harness::provenance::Code::this_build(), !cfg.resume)?;
+    // A resumed run keeps the builds that tracked its earlier frames (an unrecorded one if it has frames but no record).
+    let has_frames = std::fs::metadata(&cfg.out_csv).map(|m| m.len() > 0).unwrap_or(false);
+    harness::provenance::record_run(
+        &args.out,
+        &harness::provenance::Code::this_build(),
+        !(cfg.resume && has_frames),
+    )?;
     let bar = ProgressBar::new(0).with_style(
         ProgressStyle::with_template("{msg:32} [{bar:40}] {pos}/{len} frames {per_sec} eta {eta}")?
             .progress_chars("=> "),
