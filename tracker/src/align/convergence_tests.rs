@@ -315,21 +315,26 @@ fn cost_gradient_is_consistent_with_cost_incl_depth() {
     }
 }
 
-#[test]
-fn occlusion_mask_helps_with_an_occluder() {
-    // A flat box about 5 cm in front of the object hiding about a quarter of it (its left part).
+/// 30 trials (seed 4) in front of a flat box about 5 cm before the object hiding about a quarter of it (its left
+/// part), with a mask switched on and off by `set`: `(setup, trials on, trials off)`.
+fn occluded_on_off(rgbd: bool, set: impl Fn(&mut AlignConfig, bool)) -> (Setup, Trials, Trials) {
     let occ = Occluder {
         min: Vector3::new(-0.2, -0.2, 0.37),
         max: Vector3::new(-0.02, 0.2, 0.38),
     };
     let s = setup(Some(occ));
     let ext = GradientExtractor::default();
-    let mut on = AlignConfig::default();
-    on.masks.occlusion = true;
-    let mut off = on.clone();
-    off.masks.occlusion = false;
-    let t_on = run_trials(&s, &ext, &on, true, 30, 4);
-    let t_off = run_trials(&s, &ext, &off, true, 30, 4);
+    let (mut on, mut off) = (AlignConfig::default(), AlignConfig::default());
+    set(&mut on, true);
+    set(&mut off, false);
+    let t_on = run_trials(&s, &ext, &on, rgbd, 30, 4);
+    let t_off = run_trials(&s, &ext, &off, rgbd, 30, 4);
+    (s, t_on, t_off)
+}
+
+#[test]
+fn occlusion_mask_helps_with_an_occluder() {
+    let (_, t_on, t_off) = occluded_on_off(true, |c, on| c.masks.occlusion = on);
     let r_on = summary("RGB-D occluded, mask on", &t_on, 0.001, 0.1);
     let r_off = summary("RGB-D occluded, mask off", &t_off, 0.001, 0.1);
     assert!(
@@ -343,18 +348,11 @@ fn occlusion_mask_helps_with_an_occluder() {
 #[test]
 fn feature_outlier_mask_finds_an_occluder_without_depth() {
     // The occluder of the RGB-D test above, in RGB: no depth says where it is, the features must.
-    let occ = Occluder {
-        min: Vector3::new(-0.2, -0.2, 0.37),
-        max: Vector3::new(-0.02, 0.2, 0.38),
-    };
-    let s = setup(Some(occ));
+    let switch = |c: &mut AlignConfig, on: bool| c.masks.feature_outliers = on.then(FeatureOutliers::default);
+    let (s, t_on, t_off) = occluded_on_off(false, switch);
     let ext = GradientExtractor::default();
     let mut on = AlignConfig::default();
-    on.masks.feature_outliers = Some(FeatureOutliers::default());
-    let mut off = on.clone();
-    off.masks.feature_outliers = None;
-    let t_on = run_trials(&s, &ext, &on, false, 30, 4);
-    let t_off = run_trials(&s, &ext, &off, false, 30, 4);
+    switch(&mut on, true);
     let r_on = summary("RGB occluded, feature outliers on", &t_on, 0.002, 0.2);
     let r_off = summary("RGB occluded, feature outliers off", &t_off, 0.002, 0.2);
     let removed = |t: &Trials| -> Vec<usize> {
