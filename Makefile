@@ -162,6 +162,9 @@ bench-nerf: build-release ## NeRF benchmarks (medians): box training time to qua
 # Tracks of our protocol, per object (3 videos each); frames $(EVAL_FRAMES) of each.
 PAPER_OBJECTS ?= 003_cracker_box 004_sugar_box 006_mustard_bottle 021_bleach_cleanser 035_power_drill
 EVAL_FRAMES   ?= 1:600
+# How paper-table and baselines treat finished runs: --reuse keeps those made with the same configuration;
+# REUSE="--reuse --reuse-code" also tracks again those made by other code (another commit, uncommitted changes).
+REUSE         ?= --reuse
 RUNS          ?= work/runs
 PIXTRACK       = $(RELEASE_BIN)
 tracks_of      = $(strip $(if $(filter 003_cracker_box,$(1)),0050 0054 0059) $(if $(filter 004_sugar_box,$(1)),0049 0051 0054) \
@@ -187,7 +190,7 @@ paper-table: build-release twin ## views -> NeRFs -> twins -> both modes -> resu
 	@$(foreach o,$(PAPER_OBJECTS),for m in rgb rgbd; do \
 	  out=$(RUNS)/paper/$(o)_$$m; \
 	  $(PIXTRACK) eval --method pixtrack --template nerf --dataset $(TWIN_OUT) --objects $(o) \
-	    --videos $(subst $(space),$(comma),$(call tracks_of,$(o))) --frames $(EVAL_FRAMES) --mode $$m --out $$out --reuse || exit 1; \
+	    --videos $(subst $(space),$(comma),$(call tracks_of,$(o))) --frames $(EVAL_FRAMES) --mode $$m --out $$out $(REUSE) || exit 1; \
 	done;)
 	$(PIXTRACK) table $(RUNS)/paper/*/frames.csv --out results --method pixtrack
 	@mkdir -p results/paper_frames && rm -f results/paper_frames/*.csv results/paper_frames/*.csv.gz
@@ -266,7 +269,7 @@ baselines: build-release setup-venv ## pixtrack, keyframes, icp, pnp, hold on th
 	  echo "baselines: $(o) $$m $$mode"; \
 	  nice $(PIXTRACK) eval --method $$m --dataset $(TWIN_OUT) --objects $(o) \
 	    --videos $(subst $(space),$(comma),$(call tracks_of,$(o))) --frames $(BASE_FRAMES) --mode $$mode \
-	    --python $(PY) --out $$out --reuse > /dev/null || exit 1; \
+	    --python $(PY) --out $$out $(REUSE) > /dev/null || exit 1; \
 	done; done;)
 	@mkdir -p results/baselines_frames && rm -f results/baselines_frames/*.csv.gz
 	@for d in $(RUNS)/baselines/*/; do gzip -9 -n -c $$d/frames.csv > results/baselines_frames/$$(basename $$d).csv.gz; done

@@ -223,6 +223,19 @@ fn eval_reuse_keeps_a_finished_run_and_tracks_again_when_the_configuration_chang
     assert!(table.status.success(), "{}", String::from_utf8_lossy(&table.stderr));
     let md = std::fs::read_to_string(tables.join("paper_table.md")).unwrap();
     assert!(md.contains("Code: runs tracked by eeeeeee (1 run)"), "{md}");
+    // With --reuse-code a run made by other code is tracked again, and then records this build alone.
+    let strict = eval(&["--frames", "1:100", "--reuse", "--reuse-code"]);
+    let err = String::from_utf8_lossy(&strict.stderr);
+    assert!(strict.status.success() && err.contains("tracking it again"), "{err}");
+    assert_eq!(
+        harness::provenance::read_run(&run).unwrap().unwrap().builds,
+        vec![this.clone()]
+    );
+    // Kept the next time, unless this binary was built from uncommitted code (then nothing is known the same).
+    let again = eval(&["--frames", "1:100", "--reuse", "--reuse-code"]);
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(again.status.success(), "{err}");
+    assert_eq!(err.contains("kept"), this.same_code(&this), "{err}");
     assert_eq!(
         harness::records::read_records(&run.join("frames.csv")).unwrap().len(),
         rows

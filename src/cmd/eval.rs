@@ -84,6 +84,10 @@ pub struct Args {
     /// the build in the folder's code.json and this one; remove the folder when the change alters results.
     #[arg(long, conflicts_with = "resume")]
     pub reuse: bool,
+    /// With --reuse: also require that the folder was tracked by this very code (its code.json names this
+    /// binary's commit and neither build had uncommitted changes); otherwise track it again from the start.
+    #[arg(long, requires = "reuse")]
+    pub reuse_code: bool,
     /// Run only shard i of N (`i/N`, 0-based) of the sorted track list, for cluster job arrays.
     #[arg(long)]
     pub shard: Option<String>,
@@ -272,7 +276,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             Planned::Baseline(b) => (Some(serde_json::to_value(b)?), Some("baseline")),
             Planned::Hold => (None, None),
         };
-        match super::reuse::decide(&args.out, &serde_json::to_value(&cfg)?, method.as_ref(), key) {
+        let mut decision = super::reuse::decide(&args.out, &serde_json::to_value(&cfg)?, method.as_ref(), key);
+        if args.reuse_code && matches!(decision, Reuse::Keep | Reuse::Continue) {
+            if let Some(why) = super::reuse::other_code(&args.out)? {
+                decision = Reuse::Fresh(Some(why));
+            }
+        }
+        match decision {
             Reuse::Keep => {
                 eprintln!(
                     "{}: finished with this configuration, kept (--reuse){}",

@@ -100,6 +100,21 @@ pub fn decide(out: &Path, run_config: &Value, method: Option<&Value>, method_key
     }
 }
 
+/// For `--reuse-code`: why the folder's frames are not known to be this code's (`None` when they are: every build
+/// it lists is this one, a known commit without uncommitted changes).
+pub fn other_code(out: &Path) -> anyhow::Result<Option<String>> {
+    use harness::provenance::{read_run, Code};
+    let this = Code::this_build();
+    Ok(match read_run(out)? {
+        None => Some(format!("no {} records its code", harness::provenance::CODE_FILE)),
+        Some(rc) => rc
+            .builds
+            .iter()
+            .find(|b| !b.same_code(&this))
+            .map(|b| format!("tracked by code {}, this binary is {}", b.short(), this.short())),
+    })
+}
+
 /// What `--reuse` adds to its message about a kept or continued run: nothing when the folder's last build is
 /// known to be this code, else which build tracked it and which one this is.
 pub fn code_note(out: &Path) -> anyhow::Result<String> {
