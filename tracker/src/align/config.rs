@@ -241,9 +241,11 @@ pub struct MaskConfig {
 }
 
 /// An occlusion mask from the features alone, for frames without depth: at the start of a level, a point whose
-/// feature residual there has a norm above `threshold` is an outlier, and points are left out (weight 0 for the
-/// level) where outliers make up at least `min_fraction` of the points projecting into the same
-/// `cell_px` × `cell_px` full-resolution cell (its 3 × 3 cells pooled). An occluder covers a contiguous patch of the
+/// feature residual (on the `test_stride` level, at the level's start pose) has a norm above `threshold` is an
+/// outlier, and outliers are left out (weight 0 for the level; with `own_outlier = false` every point there) where
+/// they make up at least `min_fraction` of the points projecting into the same `cell_px` × `cell_px`
+/// full-resolution cell (its 3 × 3 cells pooled). Off by default; the defaults here are the best of three variants
+/// measured on the 15 RGB twin tracks (`results/basin_notes.md`, "RGB occlusion without depth"). An occluder covers a contiguous patch of the
 /// object, so its points disagree together; a misaligned texture edge gives thin lines of large residuals, which
 /// the pooling leaves in.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

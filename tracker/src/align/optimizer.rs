@@ -17,7 +17,9 @@
 //! - Masks: points get the prepared weight `w_i`; with sensor depth and `masks.occlusion`, a point whose sensor depth
 //!   at its projection (or any pixel within `occlusion_dilation`) is nearer than its z by more than
 //!   `occlusion_threshold` gets `w_i = 0` (feature and depth terms) for the level. The test is made at the start of every level, at that level's starting pose; the report
-//!   counts the points it removed at the initial pose.
+//!   counts the points it removed at the initial pose. Where that mask does not run (no depth, or `occlusion`
+//!   off), `masks.feature_outliers` (a switch, off by default) finds occluders from the feature residuals instead
+//!   ([`feature_outlier_weights`]); each level reports what it removed.
 
 use std::time::Instant;
 
