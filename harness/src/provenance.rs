@@ -136,6 +136,20 @@ fn run_dir(csv: &Path) -> PathBuf {
     csv.parent().map(Path::to_path_buf).unwrap_or_default()
 }
 
+/// The run folder named by `input`: the folder itself, or the folder of a per-frame CSV.
+pub fn run_dir_of(input: &Path) -> PathBuf {
+    if input.is_dir() {
+        input.to_path_buf()
+    } else {
+        run_dir(input)
+    }
+}
+
+/// The builds `dir`'s record lists; `None` when it has no record or an empty one.
+fn recorded_builds(dir: &Path) -> crate::Result<Option<Vec<Code>>> {
+    Ok(read_run(dir)?.map(|rc| rc.builds).filter(|b| !b.is_empty()))
+}
+
 /// One line naming the code behind the runs whose per-frame CSVs are `csvs`, for the preamble of a table or
 /// report: each build with the number of runs it tracked, and how many runs record none.
 pub fn runs_line(csvs: &[PathBuf]) -> crate::Result<String> {
@@ -145,12 +159,12 @@ pub fn runs_line(csvs: &[PathBuf]) -> crate::Result<String> {
     dirs.sort();
     dirs.dedup();
     for d in &dirs {
-        match read_run(d)? {
-            Some(rc) if !rc.builds.is_empty() => {
-                let label = rc.builds.iter().map(Code::short).collect::<Vec<_>>().join(" then ");
+        match recorded_builds(d)? {
+            Some(builds) => {
+                let label = builds.iter().map(Code::short).collect::<Vec<_>>().join(" then ");
                 *by_build.entry(label).or_default() += 1;
             }
-            _ => unrecorded += 1,
+            None => unrecorded += 1,
         }
     }
     let mut parts: Vec<String> = by_build
@@ -175,9 +189,9 @@ pub fn runs_line(csvs: &[PathBuf]) -> crate::Result<String> {
 pub fn runs_short(csvs: &[PathBuf]) -> crate::Result<String> {
     let mut seen: Vec<String> = Vec::new();
     for c in csvs {
-        let labels: Vec<String> = match read_run(&run_dir(c))? {
-            Some(rc) if !rc.builds.is_empty() => rc.builds.iter().map(Code::short).collect(),
-            _ => vec!["unknown".into()],
+        let labels: Vec<String> = match recorded_builds(&run_dir(c))? {
+            Some(builds) => builds.iter().map(Code::short).collect(),
+            None => vec!["unknown".into()],
         };
         for l in labels {
             if !seen.contains(&l) {

@@ -66,12 +66,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // The builds that tracked the inputs (their folders' code.json), each once, in input order.
     let mut builds = Vec::new();
     for input in &args.inputs {
-        let dir = if input.is_dir() {
-            input.as_path()
-        } else {
-            input.parent().unwrap_or(Path::new("."))
-        };
-        for b in harness::provenance::read_run(dir)?
+        let dir = harness::provenance::run_dir_of(input);
+        for b in harness::provenance::read_run(&dir)?
             .map(|rc| rc.builds)
             .unwrap_or_default()
         {
