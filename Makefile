@@ -177,26 +177,37 @@ ABL_VIDEOS    ?= 0050 0052
 ABL_FRAMES    ?= 1:100
 ABLATIONS     ?= depth-jacobian-off no-occlusion no-cache rgb-features no-robust mesh-template static-keyframe no-motion-prior no-shading
 
-.PHONY: paper-table overlays ablations nightly bench-track
+.PHONY: paper-table paper-table-noreloc overlays ablations nightly bench-track
 
 NIGHTLY_OBJECTS ?= 006_mustard_bottle
 NIGHTLY_VIDEOS  ?= 0050
 NIGHTLY_FRAMES  ?= 1:200
 
-paper-table: build-release twin ## views -> NeRFs -> twins -> both modes -> results/paper_table.{md,csv,tex} (keeps runs made with the same configuration: eval --reuse)
+# The paper tracks of every object in both modes: $(1) = folder of the runs, $(2) = --reloc (oracle | none).
+define paper_runs
 	@for o in $(PAPER_OBJECTS); do \
 	  [ -f work/objects/$$o/manifest.json ] || $(MAKE) nerf OBJ=$$o || exit 1; \
 	done
 	@$(foreach o,$(PAPER_OBJECTS),for m in rgb rgbd; do \
-	  out=$(RUNS)/paper/$(o)_$$m; \
+	  out=$(1)/$(o)_$$m; \
 	  $(PIXTRACK) eval --method pixtrack --template nerf --dataset $(TWIN_OUT) --objects $(o) \
-	    --videos $(subst $(space),$(comma),$(call tracks_of,$(o))) --frames $(EVAL_FRAMES) --mode $$m --out $$out $(REUSE) || exit 1; \
+	    --videos $(subst $(space),$(comma),$(call tracks_of,$(o))) --frames $(EVAL_FRAMES) --mode $$m --reloc $(2) \
+	    --out $$out $(REUSE) || exit 1; \
 	done;)
+endef
+
+paper-table: build-release twin ## views -> NeRFs -> twins -> both modes -> results/paper_table.{md,csv,tex} (keeps runs made with the same configuration: eval --reuse)
+	$(call paper_runs,$(RUNS)/paper,oracle)
 	$(PIXTRACK) table $(RUNS)/paper/*/frames.csv --out results --method pixtrack
 	@mkdir -p results/paper_frames && rm -f results/paper_frames/*.csv results/paper_frames/*.csv.gz
 	@for d in $(RUNS)/paper/*/; do gzip -9 -n -c $$d/frames.csv > results/paper_frames/$$(basename $$d).csv.gz; done
 	@echo "per-frame CSVs: results/paper_frames/*.csv.gz (pixtrack table reads them as they are)"
 	@$(MAKE) --no-print-directory overlays
+
+# The honest run: the same tracks with no relocalisation (a lost track stays lost; every later frame counts).
+paper-table-noreloc: build-release twin ## the paper tracks without relocalisation (the honest run) -> results/noreloc/paper_table.{md,csv,tex}
+	$(call paper_runs,$(RUNS)/paper_noreloc,none)
+	$(PIXTRACK) table $(RUNS)/paper_noreloc/*/frames.csv --out results/noreloc --method pixtrack
 
 # Overlay pictures of the paper run: object:video:frame triplets; each drawn for both modes.
 OVERLAYS ?= 003_cracker_box:0050:100 004_sugar_box:0049:100 006_mustard_bottle:0050:100 021_bleach_cleanser:0055:50 035_power_drill:0050:100

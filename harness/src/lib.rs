@@ -27,6 +27,7 @@ pub mod provenance;
 pub mod records;
 pub mod regression;
 pub mod run;
+pub mod run_protocol;
 pub mod summary;
 pub mod table;
 pub mod worker;

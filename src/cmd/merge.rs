@@ -1,6 +1,8 @@
 //! `pixtrack merge`: combines the outputs of `pixtrack eval --shard i/N` jobs (or of separate runs) into one run
-//! folder — the merged per-frame CSV, `summary.json` and the BOP results CSV per method — exactly what one
-//! unsharded `pixtrack eval` would have written, so `pixtrack table` and `pixtrack nightly` take it unchanged.
+//! folder — the merged per-frame CSV, `summary.json`, the BOP results CSV per method, the builds that tracked the inputs
+//! (`code.json`) and the protocol they were scored under (`protocol.json`; inputs scored under different protocols are
+//! refused) — what one unsharded `pixtrack eval` would have written, so `pixtrack table` and `pixtrack nightly` take
+//! it unchanged.
 
 use anyhow::{bail, Context};
 use datasets::models::ModelFrames;
@@ -76,6 +78,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
         }
     }
+    // The protocol the inputs were scored under (their config.json), which they must share.
+    let protocol = harness::run_protocol::common_protocol(&args.inputs)?;
     let out_csv = args.out.join("frames.csv");
     if out_csv.exists() {
         bail!("{}: exists; merge into a new folder", out_csv.display());
@@ -88,6 +92,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let summaries = write_run_outputs(&args.out, &merged, frames.as_ref())?;
     if !builds.is_empty() {
         harness::provenance::write_run(&args.out, &harness::provenance::RunCode { builds })?;
+    }
+    if let Some(p) = &protocol {
+        harness::run_protocol::write_protocol(&args.out, p)?;
     }
     eprintln!(
         "{} rows from {} inputs merged into {}",

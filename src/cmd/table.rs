@@ -54,12 +54,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let frames = YcbRoot::discover(args.ycb_root.as_deref())?.model_frames()?;
     let (records, s) = harness::summary::summarize_csvs(&args.csv, &frames)?;
     let code = harness::provenance::runs_line(&args.csv)?;
+    let protocol = harness::run_protocol::protocol_line(&args.csv)?;
     if let Some(path) = &args.baselines {
         let order = ["pixtrack", "keyframes", "icp", "pnp", "hold"];
         let md = format!(
-            "# Baselines on the same frames\n\n{}\n\n{code}\n\nSame frames, same protocol (GT start, oracle relocalisation at \
-             10 cm / 10°); ADD columns: fraction of frames below 15 % / 20 % of the diameter; fps measured in the same \
-             run on the same machine; last column: {} fps ÷ the row's fps (above 1: {} is faster).\n\n{}",
+            "# Baselines on the same frames\n\n{}\n\n{code}\n\n{protocol}\n\nSame frames, same protocol; ADD columns: \
+             fraction of frames below 15 % / 20 % of the diameter; fps measured in the same run on the same machine; \
+             last column: {} fps ÷ the row's fps (above 1: {} is faster).\n\n{}",
             args.note.join("\n\n"),
             args.method,
             args.method,
@@ -88,8 +89,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         };
         let notes: String = args.note.iter().map(|n| format!("{n}\n\n")).collect();
         let md = format!(
-            "# Method and ablation comparison\n\n{notes}{code}\n\nSame frames, same run protocol (GT start, oracle relocalisation \
-             at 10 cm / 10°). ADD columns: fraction of frames below 15 % / 20 % of the diameter.\n\n{}\n{}{curves}",
+            "# Method and ablation comparison\n\n{notes}{code}\n\n{protocol}\n\nSame frames, same run protocol. ADD \
+             columns: fraction of frames below 15 % / 20 % of the diameter.\n\n{}\n{}{curves}",
             harness::table::compare_table_md(&s),
             harness::table::detail_table_md(&s)
         );
@@ -118,7 +119,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let md = format!(
         "# Table 1 layout — {}\n\nFraction of frames with ADD / ADD-S below 15 % and 20 % of the object diameter \
-         (every frame counts; failed frames are failures).\n\n{code}\n\n{}\n## Details\n\n{}{curves}",
+         (every frame counts; failed frames are failures).\n\n{code}\n\n{protocol}\n\n{}\n## Details\n\n{}{curves}",
         args.method,
         harness::table::paper_table_md(&s, &args.method, &args.objects, reference.as_ref()),
         harness::table::detail_table_md(&s)
