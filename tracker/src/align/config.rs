@@ -209,7 +209,8 @@ pub struct MaskConfig {
     pub min_opacity: f64,
     /// Visibility z-test: `|D_ref(p_ref) − z_ref| ≤` this, metres.
     pub visibility_tol: f64,
-    /// Occlusion mask (RGB-D): points whose sensor depth is nearer than their reference depth by more than
+    /// Occlusion mask: points whose sensor depth (RGB-D), or the rendered depth of other tracked objects at their
+    /// estimates (`QueryFrame::occluder_depth`, RGB and RGB-D), is nearer than their reference depth by more than
     /// `occlusion_threshold` get weight 0.
     pub occlusion: bool,
     /// Occlusion threshold, metres.

@@ -104,6 +104,18 @@ pub(crate) fn run_trials(
     } else {
         QueryFrame::new(&s.frame.rgb, depth, s.k, extractor)
     };
+    run_trials_on(s, extractor, cfg, &query, n, seed)
+}
+
+/// [`run_trials`] against a given query frame.
+fn run_trials_on(
+    s: &Setup,
+    extractor: &dyn FeatureExtractor,
+    cfg: &AlignConfig,
+    query: &QueryFrame,
+    n: usize,
+    seed: u64,
+) -> Trials {
     let mut rng = Rng::new(seed);
     let mut out = Trials {
         errors: Vec::new(),
@@ -111,7 +123,7 @@ pub(crate) fn run_trials(
     };
     for _ in 0..n {
         let init = perturb(&mut rng, &s.gt, 0.01, 3f64.to_radians());
-        let rep = refine(&s.scene, &s.points, extractor, &query, &init, cfg).expect("refine");
+        let rep = refine(&s.scene, &s.points, extractor, query, &init, cfg).expect("refine");
         out.errors.push(pose_distance(&rep.pose, &s.gt));
         out.reports.push(rep.passes.last().expect("a pass").clone());
     }
@@ -395,6 +407,52 @@ fn feature_outlier_mask_finds_an_occluder_without_depth() {
         .reports
         .iter()
         .all(|r| r.levels.iter().all(|l| l.feature_outliers.is_none())));
+}
+
+#[test]
+fn other_objects_depth_masks_the_occluder_in_rgb() {
+    // The occluder of the tests above, in RGB, but now another tracked object: its rendered depth (here the
+    // scene's depth where the occluder is hit) comes with the frame as `occluder_depth`.
+    let s = setup(Some(Occluder {
+        min: Vector3::new(-0.2, -0.2, 0.37),
+        max: Vector3::new(-0.02, 0.2, 0.38),
+    }));
+    let mut clear_scene = s.scene.clone();
+    clear_scene.occluder = None;
+    let (with, without) = (s.scene.frame(&s.k, &s.gt).depth, clear_scene.frame(&s.k, &s.gt).depth);
+    let mut occ = with.clone();
+    for (o, c) in occ.data.iter_mut().zip(&without.data) {
+        if !(*o > 0.0 && (*c == 0.0 || *o < *c - 1e-6)) {
+            *o = 0.0;
+        }
+    }
+    assert!(
+        occ.data.iter().filter(|&&d| d > 0.0).count() > 1000,
+        "the occluder covers part of the frame"
+    );
+    let ext = GradientExtractor::default();
+    let cfg = AlignConfig::default();
+    let plain = QueryFrame::new(&s.frame.rgb, None, s.k, &ext);
+    let masked = QueryFrame::new(&s.frame.rgb, None, s.k, &ext).with_occluder_depth(Some(occ));
+    let t_on = run_trials_on(&s, &ext, &cfg, &masked, 30, 4);
+    let t_off = run_trials_on(&s, &ext, &cfg, &plain, 30, 4);
+    let r_on = summary("RGB occluded, other object's depth", &t_on, 0.002, 0.2);
+    let r_off = summary("RGB occluded, nothing masks it", &t_off, 0.002, 0.2);
+    assert!(
+        t_on.reports.iter().all(|r| r.points_occluded > 50),
+        "the mask must remove the points behind the other object"
+    );
+    assert!(t_off.reports.iter().all(|r| r.points_occluded == 0));
+    let (m_on, m_off) = (t_on.median_t(), t_off.median_t());
+    assert!(
+        r_on >= 0.9 && m_on < 0.9 * m_off,
+        "masked {r_on} ({m_on} m), unmasked {r_off} ({m_off} m)"
+    );
+    // With the mask switched off the other object's depth is ignored too.
+    let mut off = cfg.clone();
+    off.masks.occlusion = false;
+    let t = run_trials_on(&s, &ext, &off, &masked, 3, 4);
+    assert!(t.reports.iter().all(|r| r.points_occluded == 0));
 }
 
 #[test]

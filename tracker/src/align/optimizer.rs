@@ -65,16 +65,19 @@ pub fn occlusion_weights(
 ) -> (Vec<f64>, usize) {
     let mut w = prep.weights.clone();
     let mut occluded = 0;
-    let Some(depth) = query.depth.as_ref().filter(|_| cfg.masks.occlusion) else {
+    let sensor = query.depth.as_ref().filter(|_| cfg.masks.occlusion);
+    // Other tracked objects rendered at their estimates (`QueryFrame::occluder_depth`), in RGB as in RGB-D.
+    let others = query.occluder_depth.as_ref().filter(|_| cfg.masks.occlusion);
+    if sensor.is_none() && others.is_none() {
         return (w, 0);
-    };
-    // With `occlusion_median`, depths are compared after removing the median offset (when the object is
+    }
+    // With `occlusion_median`, sensor depths are compared after removing the median offset (when the object is
     // estimated too far): a start a few cm behind the object would otherwise find the object's own surface
-    // "nearer by the threshold" and mask most of it.
-    let shift = if cfg.masks.occlusion_median {
-        median_depth_offset(prep, depth, &query.k, init).min(0.0)
-    } else {
-        0.0
+    // "nearer by the threshold" and mask most of it. The other objects' rendered depth needs no such shift: it
+    // does not see this object's surface.
+    let shift = match sensor {
+        Some(depth) if cfg.masks.occlusion_median => median_depth_offset(prep, depth, &query.k, init).min(0.0),
+        _ => 0.0,
     };
     let r = cfg.masks.occlusion_dilation.max(0.0).round() as i64;
     for (i, p) in prep.points_obj.iter().enumerate() {
@@ -89,8 +92,9 @@ pub fn occlusion_weights(
         // Any measurement within `occlusion_dilation` pixels nearer than the point by the threshold hides it:
         // next to an occluder's edge both the depth and the feature residuals are unreliable.
         let (cx, cy) = (px.x.round() as i64, px.y.round() as i64);
-        let limit = p_cam.z + shift - cfg.masks.occlusion_threshold;
-        let hidden = nearer_in_window(depth, cx, cy, r, limit);
+        let limit = p_cam.z - cfg.masks.occlusion_threshold;
+        let hidden = sensor.is_some_and(|d| nearer_in_window(d, cx, cy, r, limit + shift))
+            || others.is_some_and(|d| nearer_in_window(d, cx, cy, r, limit));
         if hidden {
             w[i] = 0.0;
             occluded += 1;

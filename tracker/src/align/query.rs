@@ -33,6 +33,10 @@ pub struct QueryFrame {
     pub level_origins: Vec<[u32; 2]>,
     /// Sensor z-depth, metres, 1 channel, full image; 0 = no measurement.
     pub depth: Option<Arc<ChannelMap>>,
+    /// Z-depth of *other* tracked objects rendered at their estimates, metres, 1 channel, full image; 0 = none
+    /// there. Used only by the occlusion mask (a point behind it gets no weight), in RGB as in RGB-D; never as a
+    /// depth measurement.
+    pub occluder_depth: Option<Arc<ChannelMap>>,
     /// Seconds spent extracting the features.
     pub extract_seconds: f64,
 }
@@ -49,6 +53,7 @@ impl QueryFrame {
             feature_origin: [0, 0],
             level_origins: Vec::new(),
             depth: depth.map(Arc::new),
+            occluder_depth: None,
             extract_seconds: t0.elapsed().as_secs_f64(),
         }
     }
@@ -63,8 +68,19 @@ impl QueryFrame {
             feature_origin: [0, 0],
             level_origins: Vec::new(),
             depth: depth.map(Arc::new),
+            occluder_depth: None,
             extract_seconds: 0.0,
         }
+    }
+
+    /// The same frame with `depth` as the depth of other objects in front of the one aligned (see
+    /// [`QueryFrame::occluder_depth`]); it must have the colour's size.
+    pub fn with_occluder_depth(mut self, depth: Option<ChannelMap>) -> Self {
+        debug_assert!(depth
+            .as_ref()
+            .is_none_or(|d| d.width == self.rgb.width && d.height == self.rgb.height && d.channels == 1));
+        self.occluder_depth = depth.map(Arc::new);
+        self
     }
 
     /// The same frame with features of the region `[x0, y0, width, height]` (clamped to the image) only.
@@ -87,6 +103,7 @@ impl QueryFrame {
             feature_origin: [x0, y0],
             level_origins: Vec::new(),
             depth: self.depth.clone(),
+            occluder_depth: self.occluder_depth.clone(),
             extract_seconds: t0.elapsed().as_secs_f64(),
         }
     }
@@ -112,6 +129,7 @@ impl QueryFrame {
             feature_origin: origins.last().copied().unwrap_or([0, 0]),
             level_origins: origins,
             depth: self.depth.clone(),
+            occluder_depth: self.occluder_depth.clone(),
             extract_seconds: t0.elapsed().as_secs_f64(),
         }
     }
