@@ -19,6 +19,7 @@ pub mod hold;
 pub mod inspect;
 pub mod keyframes;
 pub mod metrics;
+pub mod occluders;
 pub mod overlay;
 pub mod pixtrack;
 pub mod plots;

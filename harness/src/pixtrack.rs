@@ -13,6 +13,7 @@
 
 use crate::error::{HarnessError, Result};
 use crate::keyframes::KeyframeRenderer;
+use crate::occluders::Occluders;
 use crate::protocol::{StepInfo, TrackStep};
 use crate::run::{Method, Mode};
 use datasets::models::{load_mesh_y, load_object_model, ModelFrames};
@@ -152,6 +153,12 @@ pub struct PixTrackConfig {
     /// [`ReferenceSource::StaticKeyframe`].
     #[serde(default = "default_keyframes_subdir")]
     pub keyframes_subdir: String,
+    /// Runs of other objects whose estimates may hide this one (`pixtrack eval --occluders`: run folders or their
+    /// `frames.csv`): at each frame their estimates there are rasterised into `QueryFrame::occluder_depth`, and the
+    /// occlusion mask gives the points behind them no weight, in RGB as in RGB-D ([`crate::occluders`]). Empty
+    /// (the default): no other object is known.
+    #[serde(default)]
+    pub occluder_runs: Vec<PathBuf>,
 }
 
 /// Overrides of the gradient extractor's settings ([`GradientConfig`]); unset fields keep its defaults.
@@ -215,6 +222,7 @@ impl Default for PixTrackConfig {
             texture_downsample: 4,
             reference: ReferenceSource::Render,
             keyframes_subdir: default_keyframes_subdir(),
+            occluder_runs: Vec::new(),
         }
     }
 }
@@ -229,6 +237,8 @@ pub struct PixTrackMethod {
     pub cfg: PixTrackConfig,
     /// NeRF grids and points already loaded, one per object for the whole run.
     loaded: std::sync::Mutex<std::collections::BTreeMap<String, LoadedNerf>>,
+    /// Occluder runs already loaded, per mode and list of runs.
+    occluders: std::sync::Mutex<std::collections::BTreeMap<(Mode, Vec<PathBuf>), Arc<Occluders>>>,
 }
 
 /// An object's baked grid, its surface points (as trained) and its calibrated scale ([`NerfScale`]).
@@ -242,7 +252,39 @@ impl PixTrackMethod {
             frames,
             cfg,
             loaded: Default::default(),
+            occluders: Default::default(),
         }
+    }
+
+    /// The occluder runs of `cfg` in `mode`, loaded once.
+    fn occluders(&self, cfg: &PixTrackConfig, mode: Mode) -> Result<Arc<Occluders>> {
+        let mut loaded = self
+            .occluders
+            .lock()
+            .map_err(|_| HarnessError::Config("occluder cache poisoned".into()))?;
+        let key = (mode, cfg.occluder_runs.clone());
+        if let Some(o) = loaded.get(&key) {
+            return Ok(o.clone());
+        }
+        // An occluder whose mesh cannot be put in frame Y by a translation is drawn by its NeRF asset.
+        let fallback = |object: &str| -> Result<Box<dyn ReferenceRenderer>> {
+            let (grid, points, _) = self.nerf(object).map_err(|e| {
+                HarnessError::Config(format!(
+                    "occluder {object}: its YCB mesh is not usable in frame Y (model_frames.json), so its NeRF asset \
+                     draws it: {e}"
+                ))
+            })?;
+            Ok(Box::new(BakedGridRenderer::new(grid, &points, 4)))
+        };
+        let o = Arc::new(Occluders::load(
+            &cfg.occluder_runs,
+            mode,
+            &self.models_dir,
+            &self.frames,
+            &fallback,
+        )?);
+        loaded.insert(key, o.clone());
+        Ok(o)
     }
 
     fn nerf(&self, object: &str) -> Result<LoadedNerf> {
@@ -293,6 +335,9 @@ pub struct PixTrack {
     /// Static keyframes: query features over the points' footprint at the previous estimate grown by this many
     /// pixels (the reference's crop lies in the keyframe's image, so `query_roi_margin` cannot place it).
     roi_from_pose: Option<u32>,
+    /// Other objects' estimates ([`PixTrackConfig::occluder_runs`]) and this tracker's object, whose own rows
+    /// there are left out.
+    occluders: Option<(Arc<Occluders>, String)>,
 }
 
 /// The ablations of `make ablations`, each one switch of [`PixTrackConfig`] in the one tracker loop.
@@ -455,7 +500,11 @@ impl PixTrackMethod {
             return Ok(PixTrack::new(TemplateRenderer::Keyframes(kf), points, cfg, mode));
         }
         let (inner, points) = self.template(object, cfg, mode)?;
-        Ok(PixTrack::new(inner, points, cfg, mode))
+        let mut t = PixTrack::new(inner, points, cfg, mode);
+        if !cfg.occluder_runs.is_empty() {
+            t.occluders = Some((self.occluders(cfg, mode)?, object.to_string()));
+        }
+        Ok(t)
     }
 
     /// The template renderer of `object` under `cfg.template` for tracking in `mode`, with its alignment points
@@ -538,6 +587,7 @@ impl PixTrack {
             velocity_factor: cfg.velocity_factor,
             mode,
             roi_from_pose,
+            occluders: None,
         }
     }
 }
@@ -645,7 +695,13 @@ impl TrackStep<Frame> for PixTrack {
 
     fn step(&mut self, frame: &Frame) -> (Pose, StepInfo) {
         let t0 = std::time::Instant::now();
-        let query = self.query(frame);
+        let mut query = self.query(frame);
+        let mut ms_occluders = 0.0;
+        if let Some((occ, object)) = &self.occluders {
+            let t = std::time::Instant::now();
+            query = query.with_occluder_depth(occ.depth(&frame.video, frame.frame, &frame.intrinsics, object));
+            ms_occluders = t.elapsed().as_secs_f64() * 1000.0;
+        }
         let misses_before = self.cached.as_ref().map(|c| c.stats().misses);
         let mut info = StepInfo {
             ms_features: query.extract_seconds * 1000.0,
@@ -665,7 +721,7 @@ impl TrackStep<Frame> for PixTrack {
                     .iter()
                     .map(|p| p.levels.iter().map(|l| l.iterations as u32).sum::<u32>())
                     .sum();
-                info.ms_render = rep.render_seconds * 1000.0;
+                info.ms_render = rep.render_seconds * 1000.0 + ms_occluders;
                 info.ms_ref_features = rep.reference_features_seconds * 1000.0;
                 info.ms_query_features += rep.query_features_seconds * 1000.0;
                 // wall time of the preparation (reference and query features overlap)

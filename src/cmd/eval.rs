@@ -67,6 +67,13 @@ pub struct Args {
     /// (unknown fields are refused).
     #[arg(long)]
     pub baseline_config: Option<PathBuf>,
+    /// Runs of other objects (run folders of earlier `pixtrack eval` runs, comma-separated) whose *estimates* may
+    /// hide the tracked objects: at each frame they are rasterised (the YCB meshes) and the occlusion mask gives
+    /// the points behind them no weight, in RGB as in RGB-D (pixtrack only). They must have been run with the same
+    /// --reloc and --mode; a tracked object's own rows there are ignored. Recorded in method.json
+    /// (`occluder_runs`).
+    #[arg(long, value_delimiter = ',')]
+    pub occluders: Vec<PathBuf>,
     /// Frame range `first:last` (inclusive, 1-based); default: every frame of the video.
     #[arg(long)]
     pub frames: Option<String>,
@@ -195,10 +202,36 @@ fn pixtrack_config(args: &Args) -> anyhow::Result<harness::pixtrack::PixTrackCon
             .with_context(|| format!("unknown --ablation {a}"))?
             .apply(&mut method_cfg);
     }
+    if !args.occluders.is_empty() {
+        method_cfg.occluder_runs = args.occluders.clone();
+    }
     if let Some(j) = &args.method_json {
         method_cfg = super::tuning::merged_config(&method_cfg, j).with_context(|| format!("--method-json {j}"))?;
     }
     Ok(method_cfg)
+}
+
+/// Occluder runs must exist and have been scored under this run's protocol: with oracle relocalisation an
+/// occluder's estimates restart from its GT after a failure, without it they never do.
+fn check_occluders(runs: &[PathBuf], protocol: &ProtocolConfig) -> anyhow::Result<()> {
+    for r in runs {
+        let dir = harness::provenance::run_dir_of(r);
+        let Some(p) = harness::run_protocol::read_protocol(&dir)? else {
+            bail!(
+                "--occluders {}: no config.json or protocol.json there (not a `pixtrack eval` run folder)",
+                r.display()
+            );
+        };
+        if p.reloc != protocol.reloc {
+            bail!(
+                "--occluders {}: run with another protocol ({}); this run: {}",
+                r.display(),
+                harness::run_protocol::describe(&p),
+                harness::run_protocol::describe(protocol)
+            );
+        }
+    }
+    Ok(())
 }
 
 /// The icp / pnp baseline's configuration from the arguments.
@@ -270,6 +303,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let frames = root.model_frames().ok();
     let planned = Planned::of(&args)?;
+    if let Planned::Pixtrack(p) = &planned {
+        check_occluders(&p.occluder_runs, &cfg.protocol)?;
+    } else if !args.occluders.is_empty() {
+        bail!(
+            "--occluders is a setting of the pixtrack method, not of --method {}",
+            args.method
+        );
+    }
     if args.reuse {
         let (method, key) = match &planned {
             Planned::Pixtrack(p) => (Some(serde_json::to_value(p)?), None),
