@@ -123,6 +123,8 @@ noise-check: setup-venv ## the twin's depth noise against the real sensor's on 0
 NERF_ARGS ?=
 # per-object defaults when NERF_ARGS is empty: sugar's fine print needs 3000 steps (results/nerf.md)
 NERF_ARGS_004_sugar_box ?= --steps 3000
+# the master chef can collapses (density gone by step 64) at the default line-of-sight weight 1000; 300 trains
+NERF_ARGS_002_master_chef_can ?= --config '{"lambda_sight": 300}'
 NERF_DIR  ?= work/objects
 NERF_BIN   = $(RELEASE_BIN)
 NERF_BENCH_OBJECTS ?= 003_cracker_box 004_sugar_box 006_mustard_bottle 021_bleach_cleanser 035_power_drill

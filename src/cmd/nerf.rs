@@ -95,7 +95,8 @@ struct TrainArgs {
     /// Use at most this many views (evenly spaced), 0 = all.
     #[arg(long, default_value_t = 0)]
     max_views: usize,
-    /// Training configuration as JSON (fields of tracker::nerf::TrainConfig; missing fields take defaults).
+    /// Training configuration as JSON, a file or the JSON itself (`'{"lambda_sight": 300}'`): fields of
+    /// tracker::nerf::TrainConfig; missing fields take defaults.
     #[arg(long)]
     config: Option<PathBuf>,
 }
@@ -258,7 +259,12 @@ fn train(a: TrainArgs) -> Result<()> {
     );
     let mut cfg: TrainConfig = match &a.config {
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
+            let inline = p.to_str().is_some_and(|t| t.trim_start().starts_with('{'));
+            let text = if inline {
+                p.to_string_lossy().into_owned()
+            } else {
+                std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?
+            };
             let mut base = serde_json::to_value(TrainConfig::default())?;
             let over: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}", p.display()))?;
             if let (Some(b), Some(o)) = (base.as_object_mut(), over.as_object()) {

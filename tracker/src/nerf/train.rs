@@ -313,6 +313,15 @@ pub fn train(
             model
                 .occ
                 .update(&model.field, cfg.march.step, cfg.occ_threshold, 0.95, 2, seed);
+            // Nothing occupied: no ray has a sample any more and the field can never recover.
+            if model.occ.n_occupied() == 0 {
+                return Err(NerfError::BadInput(format!(
+                    "training collapsed at step {}: the density vanished everywhere, no occupied cell is left \
+                     (seen with the master chef can at the default line-of-sight weight; train it with a smaller \
+                     one, e.g. --config '{{\"lambda_sight\": 300}}')",
+                    step + 1
+                )));
+            }
         }
         let n = cfg.rays_per_step as f64;
         let mse = sse / (3.0 * n);
@@ -731,6 +740,33 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_training_whose_occupancy_empties_stops_with_an_error() {
+        // A threshold no density reaches empties the grid at the first update: the field could never recover,
+        // so training must say so instead of writing an empty asset.
+        let v = synthetic::views(4, 32, 0.35, 0.0);
+        let cfg = TrainConfig {
+            steps: 40,
+            rays_per_step: 256,
+            chunk_rays: 32,
+            occ_warmup: 16,
+            occ_update_every: 16,
+            occ_threshold: 1e9,
+            ..TrainConfig::tiny()
+        };
+        let half = synthetic::HALF;
+        let e = train(&v, half.map(|h| -h), half, &cfg, &mut |_| {})
+            .err()
+            .expect("collapse");
+        assert!(e.to_string().contains("collapsed at step 16"), "{e}");
+        // The same training with the usual threshold runs through.
+        let ok = TrainConfig {
+            occ_threshold: TrainConfig::tiny().occ_threshold,
+            ..cfg
+        };
+        assert!(train(&v, half.map(|h| -h), half, &ok, &mut |_| {}).is_ok());
     }
 
     #[test]
