@@ -179,7 +179,7 @@ ABL_VIDEOS    ?= 0050 0052
 ABL_FRAMES    ?= 1:100
 ABLATIONS     ?= depth-jacobian-off no-occlusion no-cache rgb-features no-robust mesh-template static-keyframe no-motion-prior no-shading
 
-.PHONY: paper-table paper-table-noreloc overlays ablations nightly bench-track
+.PHONY: paper-table paper-table-noreloc occluders overlays ablations nightly bench-track
 
 NIGHTLY_OBJECTS ?= 006_mustard_bottle
 NIGHTLY_VIDEOS  ?= 0050
@@ -210,6 +210,32 @@ paper-table: build-release twin ## views -> NeRFs -> twins -> both modes -> resu
 paper-table-noreloc: build-release twin ## the paper tracks without relocalisation (the honest run) -> results/noreloc/paper_table.{md,csv,tex}
 	$(call paper_runs,$(RUNS)/paper_noreloc,none)
 	$(PIXTRACK) table $(RUNS)/paper_noreloc/*/frames.csv --out results/noreloc --method pixtrack
+
+# Other objects as occluders (`eval --occluders`), on the bleach of twin 0055 in RGB: the objects in front of it are
+# tracked first (the master chef can, the sugar box, the mug with its mesh template — no NeRF asset of it — then
+# the wood block with those three as its occluders), then the bleach with the can and the wood block, and without;
+# under both protocols. Only tracker estimates reach the occlusion mask.
+OCC_VIDEO  ?= 0055
+OCC_FRAMES ?= 1:600
+occ_eval    = $(PIXTRACK) eval --method pixtrack --dataset $(TWIN_OUT) --videos $(OCC_VIDEO) --frames $(OCC_FRAMES) --mode rgb $(REUSE)
+occluders: build-release ## the bleach of twin 0055 in RGB with and without the other objects' tracks as occluders, both protocols -> results/occluders_{oracle,noreloc}.md
+	@$(MAKE) --no-print-directory twin TWIN_VIDEOS="$(OCC_VIDEO)"
+	@for o in 002_master_chef_can 004_sugar_box 021_bleach_cleanser 036_wood_block; do \
+	  [ -f work/objects/$$o/manifest.json ] || $(MAKE) nerf OBJ=$$o || exit 1; \
+	done
+	@for r in oracle none; do d=$(RUNS)/occluders/$$r; \
+	  $(occ_eval) --reloc $$r --template nerf --objects 002_master_chef_can --out $$d/002_master_chef_can || exit 1; \
+	  $(occ_eval) --reloc $$r --template nerf --objects 004_sugar_box --out $$d/004_sugar_box || exit 1; \
+	  $(occ_eval) --reloc $$r --template mesh --objects 025_mug --out $$d/025_mug || exit 1; \
+	  $(occ_eval) --reloc $$r --template nerf --objects 036_wood_block --out $$d/036_wood_block \
+	    --occluders $$d/002_master_chef_can,$$d/004_sugar_box,$$d/025_mug || exit 1; \
+	  $(occ_eval) --reloc $$r --template nerf --objects 021_bleach_cleanser --out $$d/021_bleach_cleanser || exit 1; \
+	  $(occ_eval) --reloc $$r --template nerf --objects 021_bleach_cleanser --out $$d/021_bleach_cleanser_occ \
+	    --occluders $$d/002_master_chef_can,$$d/036_wood_block || exit 1; \
+	done
+	$(PIXTRACK) table $(RUNS)/occluders/oracle/*/frames.csv --compare results/occluders_oracle.md --note "$(OCC_NOTE) Protocol: oracle relocalisation."
+	$(PIXTRACK) table $(RUNS)/occluders/none/*/frames.csv --compare results/occluders_noreloc.md --note "$(OCC_NOTE) Protocol: no relocalisation (the honest run)."
+OCC_NOTE ?= Command: \`make occluders\` (twin $(OCC_VIDEO), frames $(OCC_FRAMES), RGB). Rows \`pixtrack+occluders\` are tracked with the estimates of the runs named in their method.json as occluders: the wood block with the master chef can, the sugar box and the mug (mesh template), the bleach with the can and the wood block; the other rows are those occluder runs and the bleach without occluders.
 
 # Overlay pictures of the paper run: object:video:frame triplets; each drawn for both modes.
 OVERLAYS ?= 003_cracker_box:0050:100 004_sugar_box:0049:100 006_mustard_bottle:0050:100 021_bleach_cleanser:0055:50 035_power_drill:0050:100

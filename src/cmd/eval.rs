@@ -71,7 +71,7 @@ pub struct Args {
     /// hide the tracked objects: at each frame they are rasterised (the YCB meshes) and the occlusion mask gives
     /// the points behind them no weight, in RGB as in RGB-D (pixtrack only). They must have been run with the same
     /// --reloc and --mode; a tracked object's own rows there are ignored. Recorded in method.json
-    /// (`occluder_runs`).
+    /// (`occluder_runs`); the rows' method is `pixtrack+occluders`.
     #[arg(long, value_delimiter = ',')]
     pub occluders: Vec<PathBuf>,
     /// Frame range `first:last` (inclusive, 1-based); default: every frame of the video.
@@ -305,6 +305,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let planned = Planned::of(&args)?;
     if let Planned::Pixtrack(p) = &planned {
         check_occluders(&p.occluder_runs, &cfg.protocol)?;
+        // Rows tracked with other objects' estimates say so, like an ablation's.
+        if !p.occluder_runs.is_empty() {
+            cfg.method.push_str("+occluders");
+        }
     } else if !args.occluders.is_empty() {
         bail!(
             "--occluders is a setting of the pixtrack method, not of --method {}",
