@@ -233,8 +233,8 @@ occluders: build-release ## the bleach of twin 0055 in RGB with and without the 
 	  $(occ_eval) --reloc $$r --template nerf --objects 021_bleach_cleanser --out $$d/021_bleach_cleanser_occ \
 	    --occluders $$d/002_master_chef_can,$$d/036_wood_block || exit 1; \
 	done
-	$(PIXTRACK) table $(RUNS)/occluders/oracle/*/frames.csv --compare results/occluders_oracle.md --note "$(OCC_NOTE) Protocol: oracle relocalisation."
-	$(PIXTRACK) table $(RUNS)/occluders/none/*/frames.csv --compare results/occluders_noreloc.md --note "$(OCC_NOTE) Protocol: no relocalisation (the honest run)."
+	$(PIXTRACK) table $(RUNS)/occluders/oracle/*/frames.csv --compare results/occluders_oracle.md --note "$(OCC_NOTE)"
+	$(PIXTRACK) table $(RUNS)/occluders/none/*/frames.csv --compare results/occluders_noreloc.md --note "$(OCC_NOTE)"
 OCC_NOTE ?= Command: \`make occluders\` (twin $(OCC_VIDEO), frames $(OCC_FRAMES), RGB). Rows \`pixtrack+occluders\` are tracked with the estimates of the runs named in their method.json as occluders: the wood block with the master chef can, the sugar box and the mug (mesh template), the bleach with the can and the wood block; the other rows are those occluder runs and the bleach without occluders.
 
 # Overlay pictures of the paper run: object:video:frame triplets; each drawn for both modes.
