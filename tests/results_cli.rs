@@ -253,3 +253,100 @@ fn eval_reuse_keeps_a_finished_run_and_tracks_again_when_the_configuration_chang
     assert!(!plain.status.success() && String::from_utf8_lossy(&plain.stderr).contains("--reuse"));
     assert!(run.join("summary.json").is_file());
 }
+
+#[test]
+fn eval_with_occluders_takes_another_objects_run_of_the_same_protocol() {
+    let Some(root) = ycb_root() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let eval = |args: &[&str], out: &Path| {
+        pixtrack()
+            .args(["eval", "--mode", "rgb", "--videos", "0000"])
+            .args(args)
+            .arg("--dataset")
+            .arg(&root)
+            .arg("--ycb-root")
+            .arg(&root)
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap()
+    };
+    // The mug's track (hold: its GT start) as the occluder run, oracle protocol.
+    let mug = dir.path().join("mug");
+    let o = eval(&["--method", "hold", "--objects", "025_mug"], &mug);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let occ = mug.to_str().unwrap();
+    let gel = |reloc: &str, name: &str| {
+        eval(
+            &[
+                "--method",
+                "pixtrack",
+                "--template",
+                "mesh",
+                "--objects",
+                "009_gelatin_box",
+                "--reloc",
+                reloc,
+                "--occluders",
+                occ,
+            ],
+            &dir.path().join(name),
+        )
+    };
+    // Another protocol is refused, naming the folder.
+    let o = gel("none", "gel_none");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("another protocol") && err.contains(occ),
+        "{err}"
+    );
+    // The same protocol tracks, and the rows and the method's record say occluders were used.
+    let o = gel("oracle", "gel");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = harness::records::read_records(&dir.path().join("gel/frames.csv")).unwrap();
+    assert!(!rows.is_empty() && rows.iter().all(|r| r.method == "pixtrack+occluders"));
+    let method: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("gel/method.json")).unwrap()).unwrap();
+    assert_eq!(method["occluder_runs"][0].as_str(), Some(occ));
+    // A folder that is no eval run, or a method without occluders, is refused.
+    let o = eval(
+        &[
+            "--method",
+            "pixtrack",
+            "--template",
+            "mesh",
+            "--objects",
+            "009_gelatin_box",
+            "--occluders",
+        ],
+        &dir.path().join("x"),
+    );
+    assert!(!o.status.success());
+    let o = eval(
+        &[
+            "--method",
+            "pixtrack",
+            "--template",
+            "mesh",
+            "--objects",
+            "009_gelatin_box",
+            "--occluders",
+            dir.path().join("nothing").to_str().unwrap(),
+        ],
+        &dir.path().join("y"),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("not a `pixtrack eval` run folder"),
+        "{err}"
+    );
+    let o = eval(
+        &["--method", "hold", "--objects", "009_gelatin_box", "--occluders", occ],
+        &dir.path().join("z"),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("setting of the pixtrack method"),
+        "{err}"
+    );
+}
