@@ -245,11 +245,14 @@ mod tests {
         let cfg = DemoConfig {
             views: 24,
             view_size: 48,
-            steps: 100,
+            steps: 200,
             frames: 6,
             seed: 1,
         };
         let r = run_demo(&cfg, &mut |_| {}).unwrap();
+        // The NeRF really trained (at 100 steps its occupancy emptied, which training now refuses, and the
+        // tracking check below passed all the same).
+        assert!(r.train_psnr_db > 15.0, "batch PSNR {:.1} dB", r.train_psnr_db);
         assert_eq!(r.records.len(), 12, "6 frames in each mode");
         let rgbd = r.summaries.iter().find(|s| s.mode == "rgbd").unwrap();
         // even a 100-step NeRF keeps RGB-D tracking within 10 % of the 14 cm diagonal
