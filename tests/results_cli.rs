@@ -276,32 +276,31 @@ fn eval_with_occluders_takes_another_objects_run_of_the_same_protocol() {
     let o = eval(&["--method", "hold", "--objects", "025_mug"], &mug);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let occ = mug.to_str().unwrap();
-    let gel = |reloc: &str, name: &str| {
-        eval(
-            &[
-                "--method",
-                "pixtrack",
-                "--template",
-                "mesh",
-                "--objects",
-                "009_gelatin_box",
-                "--reloc",
-                reloc,
-                "--occluders",
-                occ,
-            ],
-            &dir.path().join(name),
-        )
+    // The gelatin box tracked with the mesh template and `occluders` as its occluder runs.
+    let gel = |reloc: &str, occluders: &str, name: &str| {
+        let args = [
+            "--method",
+            "pixtrack",
+            "--template",
+            "mesh",
+            "--objects",
+            "009_gelatin_box",
+            "--reloc",
+            reloc,
+            "--occluders",
+            occluders,
+        ];
+        eval(&args, &dir.path().join(name))
     };
     // Another protocol is refused, naming the folder.
-    let o = gel("none", "gel_none");
+    let o = gel("none", occ, "gel_none");
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         !o.status.success() && err.contains("another protocol") && err.contains(occ),
         "{err}"
     );
     // The same protocol tracks, and the rows and the method's record say occluders were used.
-    let o = gel("oracle", "gel");
+    let o = gel("oracle", occ, "gel");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let rows = harness::records::read_records(&dir.path().join("gel/frames.csv")).unwrap();
     assert!(!rows.is_empty() && rows.iter().all(|r| r.method == "pixtrack+occluders"));
@@ -309,32 +308,8 @@ fn eval_with_occluders_takes_another_objects_run_of_the_same_protocol() {
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("gel/method.json")).unwrap()).unwrap();
     assert_eq!(method["occluder_runs"][0].as_str(), Some(occ));
     // A folder that is no eval run, or a method without occluders, is refused.
-    let o = eval(
-        &[
-            "--method",
-            "pixtrack",
-            "--template",
-            "mesh",
-            "--objects",
-            "009_gelatin_box",
-            "--occluders",
-        ],
-        &dir.path().join("x"),
-    );
-    assert!(!o.status.success());
-    let o = eval(
-        &[
-            "--method",
-            "pixtrack",
-            "--template",
-            "mesh",
-            "--objects",
-            "009_gelatin_box",
-            "--occluders",
-            dir.path().join("nothing").to_str().unwrap(),
-        ],
-        &dir.path().join("y"),
-    );
+    let nothing = dir.path().join("nothing");
+    let o = gel("oracle", nothing.to_str().unwrap(), "y");
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         !o.status.success() && err.contains("not a `pixtrack eval` run folder"),

@@ -43,12 +43,34 @@ impl Method for HoldMethod {
     }
 }
 
+/// The `hold` run of the mug in the real video 0000 (RGB-D, oracle protocol) into `out_csv`: a test fixture.
+#[cfg(test)]
+pub(crate) fn mug_0000(
+    dataset: &std::path::Path,
+    out_csv: PathBuf,
+    frames: Option<(u32, u32)>,
+    resume: bool,
+) -> crate::run::EvalConfig {
+    crate::run::EvalConfig {
+        dataset: dataset.to_path_buf(),
+        jobs: vec![crate::run::TrackJob {
+            video: "0000".into(),
+            object: "025_mug".into(),
+        }],
+        mode: Mode::Rgbd,
+        protocol: crate::protocol::ProtocolConfig::default(),
+        frames,
+        out_csv,
+        method: "hold".into(),
+        resume,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::protocol::ProtocolConfig;
     use crate::records::read_records;
-    use crate::run::{run_eval, EvalConfig, Quiet, TrackJob};
+    use crate::run::{run_eval, Quiet};
 
     fn root() -> Option<datasets::root::YcbRoot> {
         datasets::root::YcbRoot::discover(None)
@@ -64,19 +86,7 @@ mod tests {
             frames: root.model_frames().ok(),
         };
         let dir = tempfile::tempdir().unwrap();
-        let cfg = |csv: &str, frames, resume| EvalConfig {
-            dataset: root.path.clone(),
-            jobs: vec![TrackJob {
-                video: "0000".into(),
-                object: "025_mug".into(),
-            }],
-            mode: Mode::Rgbd,
-            protocol: ProtocolConfig::default(),
-            frames,
-            out_csv: dir.path().join(csv),
-            method: "hold".into(),
-            resume,
-        };
+        let cfg = |csv: &str, frames, resume| mug_0000(&root.path, dir.path().join(csv), frames, resume);
         assert_eq!(run_eval(&cfg("full.csv", None, false), &method, &Quiet).unwrap(), 2);
         let full = read_records(&dir.path().join("full.csv")).unwrap();
         assert_eq!(full.len(), 2);

@@ -140,8 +140,7 @@ fn depth_mesh(models_dir: &Path, object: &str, frames: &ModelFrames) -> Result<M
 mod tests {
     use super::*;
     use crate::hold::HoldMethod;
-    use crate::protocol::ProtocolConfig;
-    use crate::run::{run_eval, EvalConfig, Quiet, TrackJob};
+    use crate::run::{run_eval, Quiet};
     use datasets::sequence::{Sequence, YcbVideoSequence};
 
     fn no_fallback(object: &str) -> Result<Box<dyn ReferenceRenderer>> {
@@ -158,19 +157,7 @@ mod tests {
         // `hold` from the GT start: its estimate at frame 1 of the real video 0000 is the mug's GT there.
         let run = dir.path().join("mug");
         std::fs::create_dir_all(&run).unwrap();
-        let cfg = EvalConfig {
-            dataset: root.path.clone(),
-            jobs: vec![TrackJob {
-                video: "0000".into(),
-                object: "025_mug".into(),
-            }],
-            mode: Mode::Rgbd,
-            protocol: ProtocolConfig::default(),
-            frames: Some((1, 1)),
-            out_csv: run.join("frames.csv"),
-            method: "hold".into(),
-            resume: false,
-        };
+        let cfg = crate::hold::mug_0000(&root.path, run.join("frames.csv"), Some((1, 1)), false);
         let hold = HoldMethod {
             models_dir: root.models_dir(),
             frames: Some(frames.clone()),
