@@ -329,12 +329,16 @@ fn cost_gradient_is_consistent_with_cost_incl_depth() {
 
 /// 30 trials (seed 4) in front of a flat box about 5 cm before the object hiding about a quarter of it (its left
 /// part), with a mask switched on and off by `set`: `(setup, trials on, trials off)`.
-fn occluded_on_off(rgbd: bool, set: impl Fn(&mut AlignConfig, bool)) -> (Setup, Trials, Trials) {
-    let occ = Occluder {
+/// A slab in front of the left part of the synthetic box (about a quarter of its visible points behind it).
+fn left_slab() -> Occluder {
+    Occluder {
         min: Vector3::new(-0.2, -0.2, 0.37),
         max: Vector3::new(-0.02, 0.2, 0.38),
-    };
-    let s = setup(Some(occ));
+    }
+}
+
+fn occluded_on_off(rgbd: bool, set: impl Fn(&mut AlignConfig, bool)) -> (Setup, Trials, Trials) {
+    let s = setup(Some(left_slab()));
     let ext = GradientExtractor::default();
     let (mut on, mut off) = (AlignConfig::default(), AlignConfig::default());
     set(&mut on, true);
@@ -413,10 +417,7 @@ fn feature_outlier_mask_finds_an_occluder_without_depth() {
 fn other_objects_depth_masks_the_occluder_in_rgb() {
     // The occluder of the tests above, in RGB, but now another tracked object: its rendered depth (here the
     // scene's depth where the occluder is hit) comes with the frame as `occluder_depth`.
-    let s = setup(Some(Occluder {
-        min: Vector3::new(-0.2, -0.2, 0.37),
-        max: Vector3::new(-0.02, 0.2, 0.38),
-    }));
+    let s = setup(Some(left_slab()));
     let mut clear_scene = s.scene.clone();
     clear_scene.occluder = None;
     let (with, without) = (s.scene.frame(&s.k, &s.gt).depth, clear_scene.frame(&s.k, &s.gt).depth);
