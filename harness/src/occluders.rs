@@ -12,7 +12,6 @@ use crate::records::{pose_from_field, read_records};
 use crate::run::Mode;
 use datasets::models::{load_mesh_y, ModelFrames};
 use geometry::{Intrinsics, Pose};
-use nalgebra::Point3;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use tracker::align::ReferenceRenderer;
@@ -45,11 +44,7 @@ impl Occluders {
         let mut poses: BTreeMap<(String, u32), Vec<(String, Pose)>> = BTreeMap::new();
         let mut meshes = BTreeMap::new();
         for run in runs {
-            let csv = if run.is_dir() {
-                run.join("frames.csv")
-            } else {
-                run.clone()
-            };
+            let csv = crate::provenance::frames_csv_of(run);
             let rows = read_records(&csv)?;
             let mut used = 0;
             for r in rows.iter().filter(|r| r.mode == mode.as_str()) {
@@ -123,17 +118,7 @@ impl Occluders {
 /// An untextured mesh renderer of `object` (frame Y): only its depth is used.
 fn depth_mesh(models_dir: &Path, object: &str, frames: &ModelFrames) -> Result<MeshRenderer> {
     let mesh = load_mesh_y(models_dir, object, frames)?;
-    Ok(MeshRenderer {
-        positions: mesh
-            .positions
-            .iter()
-            .map(|p| Point3::new(p.x as f64, p.y as f64, p.z as f64))
-            .collect(),
-        uvs: Vec::new(),
-        triangles: mesh.triangles.clone(),
-        texture: None,
-        margin: 0,
-    })
+    Ok(crate::pixtrack::mesh_renderer(&mesh, Vec::new(), None, 0))
 }
 
 #[cfg(test)]

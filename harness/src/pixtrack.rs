@@ -532,22 +532,33 @@ impl PixTrackMethod {
                     Some(p) => Some(downsample(&datasets::image_io::read_color(p)?, cfg.texture_downsample)),
                     None => None,
                 };
-                let renderer = MeshRenderer {
-                    positions: mesh
-                        .positions
-                        .iter()
-                        .map(|p| Point3::new(p.x as f64, p.y as f64, p.z as f64))
-                        .collect(),
-                    uvs: mesh.uvs.clone(),
-                    triangles: mesh.triangles.clone(),
-                    texture,
-                    margin: 8,
-                };
+                let renderer = mesh_renderer(&mesh, mesh.uvs.clone(), texture, 8);
                 let diameter = self.frames.get(object)?.bop_diameter_mm / 1000.0;
                 let points = renderer.surface_points(diameter * cfg.point_voxel_fraction);
                 (TemplateRenderer::Mesh(renderer), points)
             }
         })
+    }
+}
+
+/// A renderer of `mesh` (its positions in metres) with per-vertex `uvs` and `texture` (none: untextured grey),
+/// its crops grown by `margin` pixels.
+pub(crate) fn mesh_renderer(
+    mesh: &datasets::models::Mesh,
+    uvs: Vec<[f32; 2]>,
+    texture: Option<ChannelMap>,
+    margin: u32,
+) -> MeshRenderer {
+    MeshRenderer {
+        positions: mesh
+            .positions
+            .iter()
+            .map(|p| Point3::new(p.x as f64, p.y as f64, p.z as f64))
+            .collect(),
+        uvs,
+        triangles: mesh.triangles.clone(),
+        texture,
+        margin,
     }
 }
 

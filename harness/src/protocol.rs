@@ -23,7 +23,7 @@ pub enum Reloc {
 }
 
 /// Thresholds of the protocol.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ProtocolConfig {
     /// Failure when the translation error exceeds this, metres (paper: 0.10).
     pub max_trans_m: f64,

@@ -136,6 +136,15 @@ fn run_dir(csv: &Path) -> PathBuf {
     csv.parent().map(Path::to_path_buf).unwrap_or_default()
 }
 
+/// The per-frame CSV named by `input`: a run folder's `frames.csv`, or the file itself.
+pub fn frames_csv_of(input: &Path) -> PathBuf {
+    if input.is_dir() {
+        input.join("frames.csv")
+    } else {
+        input.to_path_buf()
+    }
+}
+
 /// The run folder named by `input`: the folder itself, or the folder of a per-frame CSV.
 pub fn run_dir_of(input: &Path) -> PathBuf {
     if input.is_dir() {

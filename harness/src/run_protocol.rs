@@ -100,7 +100,7 @@ pub fn common_protocol(inputs: &[PathBuf]) -> crate::Result<Option<ProtocolConfi
         match &seen {
             None => seen = Some((dir, p)),
             Some((d0, p0)) => {
-                if (p0.reloc, p0.max_trans_m, p0.max_rot_deg) != (p.reloc, p.max_trans_m, p.max_rot_deg) {
+                if *p0 != p {
                     return Err(crate::HarnessError::Config(format!(
                         "{} and {}: the runs used different protocols ({} / {}); merge runs of one protocol",
                         d0.display(),

@@ -51,11 +51,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let frames = YcbRoot::discover(args.ycb_root.as_deref())?.model_frames().ok();
     let mut rows = Vec::new();
     for input in &args.inputs {
-        let csv = if input.is_dir() {
-            input.join("frames.csv")
-        } else {
-            input.clone()
-        };
+        let csv = harness::provenance::frames_csv_of(input);
         if !csv.exists() {
             bail!(
                 "{}: no per-frame CSV there (expected a run folder with frames.csv, or a CSV)",
