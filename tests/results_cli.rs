@@ -30,6 +30,10 @@ fn row(video: &str, frame: u32, add_mm: f64) -> FrameRecord {
         ms_total: 10.0,
         est: pose_to_field(&est),
         gt: pose_to_field(&gt),
+        reason: String::new(),
+        prj_px: Some(add_mm * 1066.778 / 800.0),
+        along_ray_mm: Some(0.0),
+        across_ray_mm: Some(add_mm),
     }
 }
 

@@ -244,22 +244,20 @@ impl TrackStep<Frame> for BaselineTracker {
         self.pose = *t_cam_obj;
     }
 
-    /// # Panics
-    /// When the worker dies or refuses a frame: a broken environment, not a tracking failure (a run killed this
-    /// way continues with `--resume`).
-    fn step(&mut self, frame: &Frame) -> (Pose, StepInfo) {
+    /// A worker that dies or refuses a frame is an error that stops the run (a broken environment, not a tracking
+    /// failure; the run continues with `--resume`).
+    fn step(&mut self, frame: &Frame) -> Result<(Pose, StepInfo)> {
         let t0 = std::time::Instant::now();
-        let (pose, ms) = match self.estimate(frame) {
-            Ok(x) => x,
-            Err(e) => panic!("{} baseline, frame {}: {e}", self.baseline.name(), frame.frame),
-        };
+        let (pose, ms) = self.estimate(frame).map_err(|e| {
+            HarnessError::Config(format!("{} baseline, frame {}: {e}", self.baseline.name(), frame.frame))
+        })?;
         self.pose = pose;
         let info = StepInfo {
             ms_optimize: ms,
             ms_total: t0.elapsed().as_secs_f64() * 1000.0,
             ..Default::default()
         };
-        (self.pose, info)
+        Ok((self.pose, info))
     }
 }
 
@@ -322,7 +320,7 @@ mod tests {
             let start = Pose::from_parts(gt.translation * d.translation, d.rotation * gt.rotation);
             let mut t = method.tracker("009_gelatin_box", Mode::Rgbd).unwrap();
             t.reset(&start);
-            let (est, info) = t.step(&frame);
+            let (est, info) = t.step(&frame).unwrap();
             let (a0, a1) = (
                 crate::metrics::add(&start, &gt, &points) * 1000.0,
                 crate::metrics::add(&est, &gt, &points) * 1000.0,

@@ -213,7 +213,7 @@ pub fn bench_track(
                     let mut tracker = method.tracker_with(&job.object, mode, pcfg)?;
                     let mut scored = Vec::with_capacity(frames.len());
                     let clip = frames.iter().map(|(n, f, gt)| (*n, f.clone(), *gt));
-                    run_track(&mut tracker, clip, &tree, &protocol, None, |s| scored.push(s.clone()));
+                    run_track(&mut tracker, clip, &tree, &protocol, None, |s| scored.push(s.clone()))?;
                     runs[k].push(scored);
                 }
             }
@@ -332,6 +332,14 @@ mod tests {
             adds_m: add_m,
             rot_err_deg: 0.0,
             trans_err_m: 0.0,
+            along_ray_m: 0.0,
+            across_ray_m: 0.0,
+            prj_px: None,
+            reason: if failed {
+                crate::protocol::REASON_THRESHOLDS.into()
+            } else {
+                String::new()
+            },
             status: if failed { Status::Failed } else { Status::Ok },
             relocalized: false,
             info: StepInfo {
@@ -343,6 +351,7 @@ mod tests {
                 ms_features: ms[1].max(ms[2]),
                 ms_optimize: ms[3],
                 ms_total: ms[4],
+                failure: None,
             },
         }
     }

@@ -65,6 +65,10 @@ mod tests {
             adds_m: 0.0,
             rot_err_deg: 0.0,
             trans_err_m: 0.0,
+            along_ray_m: 0.0,
+            across_ray_m: 0.0,
+            prj_px: None,
+            reason: String::new(),
             status: Status::Ok,
             relocalized: false,
             info: StepInfo {

@@ -224,7 +224,7 @@ pub fn run_demo(cfg: &DemoConfig, log: &mut dyn FnMut(&str)) -> Result<DemoResul
                 "demo_box",
                 s,
             ));
-        });
+        })?;
     }
     let diameter_mm = 2000.0 * (hf[0] * hf[0] + hf[1] * hf[1] + hf[2] * hf[2]).sqrt();
     let summaries = summarize(&records, &|_| Some(diameter_mm));

@@ -19,8 +19,8 @@ impl TrackStep<Frame> for Hold {
     fn reset(&mut self, t_cam_obj: &Pose) {
         self.pose = *t_cam_obj;
     }
-    fn step(&mut self, _frame: &Frame) -> (Pose, StepInfo) {
-        (self.pose, StepInfo::default())
+    fn step(&mut self, _frame: &Frame) -> Result<(Pose, StepInfo)> {
+        Ok((self.pose, StepInfo::default()))
     }
 }
 

@@ -247,7 +247,7 @@ mod tests {
         Ablation::StaticKeyframe.apply(&mut cfg);
         let mut t = PixTrack::new(TemplateRenderer::Keyframes(kf), points.clone(), &cfg, Mode::Rgb);
         t.reset(&start);
-        let (est, info) = t.step(&frame);
+        let (est, info) = t.step(&frame).unwrap();
         let err = |p: &Pose| crate::metrics::add(p, &gt, &points) * 1000.0;
         assert!(info.iterations > 0);
         assert!(

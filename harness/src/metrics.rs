@@ -3,6 +3,8 @@
 //! Definitions (units in each doc): ADD and ADD-S follow Hinterstoisser et al. (ACCV 2012) as used by PoseCNN
 //! (Xiang et al., RSS 2018) and bop_toolkit (`pose_error.add`, `pose_error.adi`); the area under the accuracy
 //! curve follows PoseCNN's VOCap over 0–10 cm; rotation and translation errors follow bop_toolkit (`re`, `te`).
+//! The 2D reprojection error PRJ is the mean image distance of the evaluation points at the two poses (bop_toolkit
+//! `proj`, the tracking benchmarks' PRJ), with its AUC over 0–10 px by the same [`auc`].
 //! Jitter is ours: the RMS of the frame-to-frame second difference of the pose error, which is zero for an
 //! error that is constant or drifts linearly and grows with frame-to-frame shake.
 
@@ -62,6 +64,26 @@ pub fn adds(est: &Pose, gt: &Pose, tree: &PointTree) -> f64 {
         .sum();
     sum / tree.points.len() as f64
 }
+
+/// PRJ: mean over `points` of the image distance between the point projected at the estimate and at the ground
+/// truth, pixels (bop_toolkit `pose_error.proj`). Infinite when a point is at or behind the camera plane at
+/// either pose (no projection); 0 for an empty point set.
+pub fn prj_px(est: &Pose, gt: &Pose, points: &[Point3<f64>], k: &geometry::Intrinsics) -> f64 {
+    if points.is_empty() {
+        return 0.0;
+    }
+    let mut sum = 0.0;
+    for p in points {
+        match (k.project(&(est * p)), k.project(&(gt * p))) {
+            (Some(a), Some(b)) => sum += ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt(),
+            _ => return f64::INFINITY,
+        }
+    }
+    sum / points.len() as f64
+}
+
+/// Upper end of the PRJ accuracy curve whose area is PRJ-AUC, pixels.
+pub const PRJ_AUC_MAX_PX: f64 = 10.0;
 
 /// Rotation error: the angle of `R_est R_gtᵀ`, degrees, in [0, 180].
 pub fn rotation_error_deg(est: &Pose, gt: &Pose) -> f64 {
@@ -236,6 +258,31 @@ mod tests {
         // the sign: too far is +
         let far = pose_from_rt(*gt.rotation.matrix(), gt.translation.vector * 1.01);
         assert!(ray_errors(&far, &gt).along_ray_mm > 0.0);
+    }
+
+    #[test]
+    fn prj_by_hand() {
+        let k = geometry::Intrinsics {
+            fx: 1000.0,
+            fy: 500.0,
+            cx: 320.0,
+            cy: 240.0,
+            width: 640,
+            height: 480,
+        };
+        let pts = [Point3::new(0.0, 0.0, 0.0), Point3::new(0.1, 0.0, 0.0)];
+        // a 1 mm shift in x at 1 m is 1 px (fx 1000); in y 0.5 px (fy 500)
+        let gt = tr(0.0, 0.0, 1.0);
+        assert!((prj_px(&tr(0.001, 0.0, 1.0), &gt, &pts, &k) - 1.0).abs() < 1e-9);
+        assert!((prj_px(&tr(0.0, 0.001, 1.0), &gt, &pts, &k) - 0.5).abs() < 1e-9);
+        // along the ray to 2 m: the origin stays at the principal point, the other point moves 100 -> 50 px
+        assert!((prj_px(&tr(0.0, 0.0, 2.0), &gt, &pts, &k) - 25.0).abs() < 1e-9);
+        assert_eq!(prj_px(&gt, &gt, &pts, &k), 0.0);
+        assert_eq!(prj_px(&tr(0.0, 0.0, -1.0), &gt, &pts, &k), f64::INFINITY);
+        assert_eq!(prj_px(&gt, &gt, &[], &k), 0.0);
+        // PRJ-AUC of 0 px, 5 px and a failure over 0–10 px: accuracy 1/3 on [0, 5), 2/3 on [5, 10)
+        let a = auc(&[0.0, 5.0, f64::INFINITY], PRJ_AUC_MAX_PX);
+        assert!((a - (5.0 / 3.0 + 5.0 * 2.0 / 3.0) / 10.0).abs() < 1e-12, "{a}");
     }
 
     #[test]

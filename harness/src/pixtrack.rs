@@ -25,7 +25,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use tracker::align::{
     refine, AlignConfig, BakedGridRenderer, CacheConfig, CachedRenderer, QueryFrame, ReferenceRenderer, ReferenceView,
-    RefineError, RefineReport, RenderError,
+    RefineError, RefineReport, RenderError, Termination,
 };
 use tracker::features::{FeatureExtractor, GradientConfig, GradientExtractor, RgbExtractor};
 use tracker::lie::ChannelMap;
@@ -704,7 +704,7 @@ impl TrackStep<Frame> for PixTrack {
         self.previous = None;
     }
 
-    fn step(&mut self, frame: &Frame) -> (Pose, StepInfo) {
+    fn step(&mut self, frame: &Frame) -> crate::Result<(Pose, StepInfo)> {
         let t0 = std::time::Instant::now();
         let mut query = self.query(frame);
         let mut ms_occluders = 0.0;
@@ -725,8 +725,13 @@ impl TrackStep<Frame> for PixTrack {
         };
         match self.refine_from(&query, &start) {
             Ok(rep) => {
-                self.previous = Some(self.pose);
-                self.pose = rep.pose;
+                info.failure = refine_failure(&rep);
+                if info.failure.is_some() {
+                    self.previous = None;
+                } else {
+                    self.previous = Some(self.pose);
+                    self.pose = rep.pose;
+                }
                 info.iterations = rep
                     .passes
                     .iter()
@@ -740,15 +745,47 @@ impl TrackStep<Frame> for PixTrack {
                 info.ms_optimize = rep.align_seconds * 1000.0;
             }
             Err(e) => {
-                tracing::debug!("frame {}: refine failed, keeping the previous pose: {e}", frame.frame);
+                info.failure = Some(format!("refine: {e}"));
                 self.previous = None;
             }
+        }
+        if let Some(why) = &info.failure {
+            tracing::warn!(
+                "video {} frame {}: {why}; the frame is failed and the tracker keeps its previous pose",
+                frame.video,
+                frame.frame
+            );
         }
         // a hit: this frame rendered nothing (every pass was served from the cache)
         info.cache_hit = misses_before.is_some_and(|m| self.cached.as_ref().is_some_and(|c| c.stats().misses == m));
         info.ms_total = t0.elapsed().as_secs_f64() * 1000.0;
-        (self.pose, info)
+        Ok((self.pose, info))
     }
+}
+
+/// Why a refinement that returned did not refine: no level of any pass ran an iteration on enough valid points
+/// (each level was skipped for too few points, failed its solve, or had no iteration). `None` when one did.
+pub fn refine_failure(rep: &RefineReport) -> Option<String> {
+    let levels = rep.passes.iter().flat_map(|p| p.levels.iter());
+    let ran = levels
+        .clone()
+        .any(|l| l.iterations > 0 && !matches!(l.termination, Termination::TooFewPoints | Termination::SolverFailed));
+    if ran {
+        return None;
+    }
+    let mut why: Vec<String> = levels
+        .map(|l| match l.termination {
+            Termination::TooFewPoints => format!("stride {}: {} valid points", l.stride, l.points),
+            Termination::SolverFailed => format!("stride {}: the solve failed", l.stride),
+            _ => format!("stride {}: no iteration", l.stride),
+        })
+        .collect();
+    why.dedup();
+    Some(if why.is_empty() {
+        "refine: no pyramid level to run".to_string()
+    } else {
+        format!("refine: no level ran ({})", why.join(", "))
+    })
 }
 
 #[cfg(test)]

@@ -3,7 +3,9 @@
 //!
 //! Columns: `method, mode, video, frame, object, status, relocalized, add_mm, adds_mm, rot_err_deg,
 //! trans_err_mm, cache_hit, iterations, ms_render, ms_features, ms_optimize, ms_total, est_T_cam_obj,
-//! gt_T_cam_obj` — the poses as 12 space-separated numbers, `[R|t]` row-major, t in metres.
+//! gt_T_cam_obj, reason, prj_px, along_ray_mm, across_ray_mm` — the poses as 12 space-separated numbers, `[R|t]`
+//! row-major, t in metres; `reason` says why a failed row failed (empty when `ok`). Files written before the last
+//! four columns existed read with an empty reason, no PRJ, and the ray split computed from the poses.
 
 use crate::error::{HarnessError, Result};
 use crate::protocol::{Scored, Status};
@@ -55,6 +57,18 @@ pub struct FrameRecord {
     /// Ground-truth `[R|t]`, 12 numbers row-major, metres.
     #[serde(rename = "gt_T_cam_obj")]
     pub gt: String,
+    /// Why the frame failed: the protocol's thresholds or the tracker's own reason; empty when `ok`.
+    #[serde(default)]
+    pub reason: String,
+    /// PRJ, the mean 2D reprojection error of the evaluation points, pixels (empty where unknown).
+    #[serde(default)]
+    pub prj_px: Option<f64>,
+    /// Translation error along the viewing ray of the ground truth, mm (+ = estimate too far).
+    #[serde(default)]
+    pub along_ray_mm: Option<f64>,
+    /// Translation error across the viewing ray, mm.
+    #[serde(default)]
+    pub across_ray_mm: Option<f64>,
 }
 
 /// A pose as 12 space-separated numbers, `[R|t]` row-major, each in the shortest form that reads back to the same
@@ -105,7 +119,23 @@ impl FrameRecord {
             ms_total: s.info.ms_total,
             est: pose_to_field(&s.est),
             gt: pose_to_field(&s.gt),
+            reason: s.reason.clone(),
+            prj_px: s.prj_px,
+            along_ray_mm: Some(s.along_ray_m * 1000.0),
+            across_ray_mm: Some(s.across_ray_m * 1000.0),
         }
+    }
+
+    /// Fills the ray split from the poses where the row lacks it (files from before those columns).
+    fn complete(mut self) -> Self {
+        if self.along_ray_mm.is_none() || self.across_ray_mm.is_none() {
+            if let (Some(est), Some(gt)) = (pose_from_field(&self.est), pose_from_field(&self.gt)) {
+                let e = crate::metrics::ray_errors(&est, &gt);
+                self.along_ray_mm = Some(e.along_ray_mm);
+                self.across_ray_mm = Some(e.across_ray_mm);
+            }
+        }
+        self
     }
 }
 
@@ -167,7 +197,7 @@ pub fn read_records(path: &Path) -> Result<Vec<FrameRecord>> {
     let mut out = Vec::with_capacity(n);
     for (i, r) in rows.into_iter().enumerate() {
         match r {
-            Ok(r) => out.push(r),
+            Ok(r) => out.push(r.complete()),
             Err(_) if i + 1 == n => break,
             Err(e) => return Err(io_err(path, format!("line {}: {e}", i + 2))),
         }
@@ -233,6 +263,10 @@ mod tests {
             adds_m: 0.0005,
             rot_err_deg: 0.1,
             trans_err_m: 0.002,
+            along_ray_m: 0.0,
+            across_ray_m: 0.0,
+            prj_px: None,
+            reason: String::new(),
             status: Status::Ok,
             relocalized: false,
             info: StepInfo {

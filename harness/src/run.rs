@@ -187,7 +187,7 @@ pub fn run_eval<M: Method>(cfg: &EvalConfig, method: &M, progress: &dyn Progress
             }
         });
         let mut write_err: Option<HarnessError> = None;
-        run_track(&mut tracker, frames, &tree, &cfg.protocol, start, |s| {
+        let tracked = run_track(&mut tracker, frames, &tree, &cfg.protocol, start, |s| {
             if write_err.is_none() {
                 let rec = FrameRecord::from_scored(&cfg.method, cfg.mode.as_str(), &job.video, &job.object, s);
                 if let Err(e) = writer.write(&rec) {
@@ -201,6 +201,7 @@ pub fn run_eval<M: Method>(cfg: &EvalConfig, method: &M, progress: &dyn Progress
         if let Some(e) = error.or(write_err) {
             return Err(e);
         }
+        tracked?;
     }
     Ok(scored)
 }

@@ -192,6 +192,14 @@ mod tests {
             ms_total: 10.0,
             est: pose_to_field(&est),
             gt: pose_to_field(&gt),
+            reason: if status == Status::Failed {
+                crate::protocol::REASON_THRESHOLDS.into()
+            } else {
+                String::new()
+            },
+            prj_px: Some(x_mm),
+            along_ray_mm: Some(0.0),
+            across_ray_mm: Some(x_mm),
         }
     }
 
