@@ -287,6 +287,68 @@ bench-track: build-release ## tracking fps per object at 640x480 on twin clips, 
 	  $(CARGO) test --release -p tracker --lib bench_track_640x480 -- --ignored --nocapture; \
 	fi
 # --- end harness targets ---
+# --- real targets ---
+# The real YCB-Video clips, the benchmark of record: every method x mode x clip-object of REAL_VIDEOS (frames
+# REAL_FRAMES), under both protocols -- the clip as one window from the first frame's GT with no relocalisation,
+# and the oracle protocol. Runs under $(RUNS)/real/<reloc>/<method>_<mode> (kept when made with the same
+# configuration: REUSE); merged per protocol into results/real/<reloc>/ (per-frame CSV gzipped, protocol, data and
+# code records), tabulated into results/real.{md,csv}, with contour overlays of frames REAL_OVERLAY_FRAMES.
+# REAL_OBJECTS: the objects to track where the clips hold them (default: the paper's five; `make real-all` takes
+# every object of the clips and builds the NeRF assets it lacks).
+REAL_ROOT     ?= $(YCB_ROOT)
+REAL_VIDEOS   ?= 0001 0002 0049
+REAL_FRAMES   ?= 1:20
+REAL_OBJECTS  ?= $(PAPER_OBJECTS)
+REAL_METHODS  ?= pixtrack pixtrack+mesh-template keyframes icp pnp hold
+REAL_RELOCS   ?= none oracle
+REAL_OUT      ?= results/real
+REAL_OVERLAY_FRAMES ?= 1 10 20
+# the objects of REAL_OBJECTS that the clips hold (poses/index.json)
+real_present   = $(shell python3 -c 'import json,sys; d=json.load(open(sys.argv[1]))["objects_per_video"]; \
+  want=sys.argv[2].split(); have={o for v in sys.argv[3].split() for o in d.get(v, [])}; \
+  print(" ".join(o for o in want if o in have))' "$(REAL_ROOT)/poses/index.json" "$(1)" "$(REAL_VIDEOS)")
+real_clip_objects = $(shell python3 -c 'import json,sys; d=json.load(open(sys.argv[1]))["objects_per_video"]; \
+  print(" ".join(sorted({o for v in sys.argv[2].split() for o in d.get(v, [])})))' \
+  "$(REAL_ROOT)/poses/index.json" "$(REAL_VIDEOS)")
+REAL_NOTE ?= Command: \`make real\` (videos $(REAL_VIDEOS), frames $(REAL_FRAMES) of each, every method in both modes where it applies: icp needs depth, pnp is RGB). pixtrack = the NeRF template; pixtrack+mesh-template = the textured YCB mesh as the template; keyframes = the nearest static training view as the reference; icp = Open3D point-to-plane ICP on the depth; pnp = SIFT + PnP-RANSAC against the training views; hold = the previous estimate (the floor). The GT is the dataset's own (meta.mat).
+
+.PHONY: real real-all real-runs real-overlays
+
+real: build-release setup-venv ## every method x mode x clip-object of the real clips, both protocols -> results/real.{md,csv}, results/real/
+	@[ -d "$(REAL_ROOT)/data/$(firstword $(REAL_VIDEOS))" ] || { echo "real: no real clips in $(REAL_ROOT)/data (set YCB_ROOT)"; exit 1; }
+	@$(MAKE) --no-print-directory real-runs REAL_PRESENT="$(call real_present,$(REAL_OBJECTS))"
+	@$(MAKE) --no-print-directory real-overlays REAL_PRESENT="$(call real_present,$(REAL_OBJECTS))"
+
+real-all: ## make real with every object of the clips (builds the NeRF assets it lacks)
+	@$(MAKE) --no-print-directory real REAL_OBJECTS="$(real_clip_objects)" REAL_OUT=results/real_all
+
+real-runs:
+	@for o in $(REAL_PRESENT); do [ -f work/objects/$$o/manifest.json ] || $(MAKE) nerf OBJ=$$o || exit 1; done
+	@for r in $(REAL_RELOCS); do for m in $(REAL_METHODS); do for mode in rgb rgbd; do \
+	  case "$$m:$$mode" in (icp:rgb|pnp:rgbd) continue;; esac; \
+	  case "$$m" in (pixtrack+mesh-template) meth="--method pixtrack --ablation mesh-template";; (*) meth="--method $$m";; esac; \
+	  echo "real: $$r $$m $$mode"; \
+	  $(PIXTRACK) eval $$meth --dataset $(REAL_ROOT) --objects $(subst $(space),$(comma),$(REAL_PRESENT)) \
+	    --videos $(subst $(space),$(comma),$(REAL_VIDEOS)) --frames $(REAL_FRAMES) --mode $$mode --reloc $$r \
+	    --python $(PY) --out $(RUNS)/real/$$r/$${m}_$$mode $(REUSE) > /dev/null || exit 1; \
+	done; done; done
+	@for r in $(REAL_RELOCS); do rm -rf $(REAL_OUT)/$$r && \
+	  $(PIXTRACK) merge $(RUNS)/real/$$r/*/ --out $(REAL_OUT)/$$r > /dev/null && \
+	  gzip -9 -n -f $(REAL_OUT)/$$r/frames.csv && rm -f $(REAL_OUT)/$$r/*_ycbv-test.csv || exit 1; \
+	done
+	$(PIXTRACK) table $(REAL_OUT)/*/frames.csv.gz --clips $(REAL_OUT).md --title "Real YCB-Video clips" --note "$(REAL_NOTE)" > /dev/null
+	@echo "real: $(REAL_OUT).md, $(REAL_OUT).csv, per-frame rows in $(REAL_OUT)/*/frames.csv.gz"
+
+real-overlays:
+	@for v in $(REAL_VIDEOS); do for f in $(REAL_OVERLAY_FRAMES); do for mode in rgb rgbd; do \
+	  objs=$$(python3 -c 'import json,sys; d=json.load(open(sys.argv[1]))["objects_per_video"]; \
+	    print(",".join(o for o in sys.argv[2].split() if o in d.get(sys.argv[3], [])))' "$(REAL_ROOT)/poses/index.json" "$(REAL_PRESENT)" $$v); \
+	  [ -n "$$objs" ] || continue; \
+	  $(PIXTRACK) overlay --dataset $(REAL_ROOT) --video $$v --frame $$f --objects $$objs --method pixtrack --mode $$mode \
+	    --run-csv $(REAL_OUT)/none/frames.csv.gz --out $(REAL_OUT)/overlays/$${v}_$$(printf %06d $$f)_$$mode.jpg > /dev/null || exit 1; \
+	done; done; done
+	@echo "real: overlays in $(REAL_OUT)/overlays/ (green = GT, magenta = pixtrack's estimate, no relocalisation)"
+# --- end real targets ---
 # --- baselines targets ---
 # Every method on the same twin frames, interleaved per object so that their fps are measured under the same load
 # (issue 7): pixtrack (NeRF template), keyframes (static training view as the reference), icp (RGB-D, Open3D),

@@ -11,6 +11,22 @@ use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+/// The YCB-Video objects treated as symmetric by the YCB-Video papers (PoseCNN, Xiang et al. RSS 2018; DenseFusion)
+/// and their toolbox: where a table reports ADD(-S), these are scored by ADD-S and the others by ADD. The five
+/// objects of the PixTrack table are not among them.
+pub const YCBV_SYMMETRIC: [&str; 5] = [
+    "024_bowl",
+    "036_wood_block",
+    "051_large_clamp",
+    "052_extra_large_clamp",
+    "061_foam_brick",
+];
+
+/// Whether `object` is one of [`YCBV_SYMMETRIC`].
+pub fn is_symmetric(object: &str) -> bool {
+    YCBV_SYMMETRIC.contains(&object)
+}
+
 /// The model frame a mesh's coordinates are in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub enum ModelFrame {

@@ -47,13 +47,22 @@ pub fn average(rows: &[&Summary]) -> Option<Summary> {
         jitter_mm: mean(&|s| s.jitter_mm),
         jitter_deg: mean(&|s| s.jitter_deg),
         median_add_mm: mean(&|s| s.median_add_mm),
+        median_rot_deg: mean(&|s| s.median_rot_deg),
+        tracker_failures: rows.iter().map(|s| s.tracker_failures).sum(),
+        median_prj_px: rows
+            .iter()
+            .map(|s| s.median_prj_px)
+            .sum::<Option<f64>>()
+            .map(|t| t / n),
+        auc_prj: rows.iter().map(|s| s.auc_prj).sum::<Option<f64>>().map(|t| t / n),
         fps: if seconds > 0.0 { frames as f64 / seconds } else { 0.0 },
         cache_hit_rate: mean(&|s| s.cache_hit_rate),
+        ..Default::default()
     })
 }
 
 /// fps as a cell: one decimal, or `>10000` for methods that do no work per frame (`hold`).
-fn fps_cell(fps: f64) -> String {
+pub fn fps_cell(fps: f64) -> String {
     if fps > 1e4 {
         ">10000".into()
     } else {
@@ -83,14 +92,14 @@ pub fn baselines_md(summaries: &[Summary], ours: &str, order: &[&str]) -> String
         let _ = writeln!(out, "## {}\n", if mode == "rgb" { "RGB" } else { "RGB-D" });
         let _ = writeln!(
             out,
-            "| object | method | frames | ADD 15% | ADD 20% | ADD-S 15% | ADD-S 20% | AUC ADD | AUC ADD-S | \
-             relocalizations | jitter (mm) | jitter (°) | fps | {ours} fps ÷ fps |"
+            "| object | method | frames | ADD 15% | ADD 20% | ADD-S 15% | ADD-S 20% | AUC ADD | AUC ADD-S | PRJ-AUC | \
+             median PRJ (px) | relocalizations | jitter (mm) | jitter (°) | fps | {ours} fps ÷ fps |"
         );
-        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
         let row = |out: &mut String, s: &Summary, ours_fps: Option<f64>| {
             let _ = writeln!(
                 out,
-                "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {:.2} | {:.3} | {} | {} |",
+                "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {:.2} | {:.3} | {} | {} |",
                 s.object,
                 s.method,
                 s.frames,
@@ -100,6 +109,8 @@ pub fn baselines_md(summaries: &[Summary], ours: &str, order: &[&str]) -> String
                 s.adds_below[3],
                 s.auc_add,
                 s.auc_adds,
+                crate::table::opt(s.auc_prj, 3),
+                crate::table::opt(s.median_prj_px, 2),
                 s.relocalizations,
                 s.jitter_mm,
                 s.jitter_deg,
@@ -155,6 +166,7 @@ mod tests {
             median_add_mm: 2.0,
             fps,
             cache_hit_rate: 0.0,
+            ..Default::default()
         }
     }
 

@@ -4,7 +4,7 @@
 //! A failed frame is a failure in every accuracy figure (its error counts as infinite), and every frame is in
 //! the denominator. Jitter is computed over runs of consecutive frame numbers that no relocalisation breaks.
 
-use crate::metrics::{auc, fraction_below, pooled_jitter};
+use crate::metrics::{auc, fraction_below, median, pooled_jitter, PRJ_AUC_MAX_PX};
 use crate::protocol::Status;
 use crate::records::{pose_from_field, FrameRecord};
 use serde::Serialize;
@@ -12,8 +12,8 @@ use serde::Serialize;
 /// Fractions of the diameter reported for ADD and ADD-S.
 pub const THRESHOLDS: [f64; 4] = [0.05, 0.10, 0.15, 0.20];
 
-/// The summary of one (method, mode, object).
-#[derive(Debug, Clone, Serialize)]
+/// The summary of one (method, mode, object), or of one (method, mode, video, object) for the per-clip tables.
+#[derive(Debug, Clone, Default, Serialize)]
 pub struct Summary {
     /// Method.
     pub method: String,
@@ -21,12 +21,19 @@ pub struct Summary {
     pub mode: String,
     /// Object name.
     pub object: String,
+    /// The video, for a per-clip summary; `None` when the object's videos are pooled.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub video: Option<String>,
     /// Object diameter, millimetres.
     pub diameter_mm: f64,
+    /// Whether the object is scored by ADD-S where a table reports ADD(-S) ([`datasets::models::YCBV_SYMMETRIC`]).
+    pub symmetric: bool,
     /// Frames (the denominator).
     pub frames: usize,
     /// Frames marked failed.
     pub failures: usize,
+    /// Of those, frames the tracker could not refine (failed with a reason of its own, not by the thresholds).
+    pub tracker_failures: usize,
     /// Oracle relocalisations.
     pub relocalizations: usize,
     /// Fraction of frames with ADD below 5, 10, 15, 20 % of the diameter.
@@ -43,86 +50,152 @@ pub struct Summary {
     pub jitter_deg: f64,
     /// Median ADD, mm (failed frames count as infinite).
     pub median_add_mm: f64,
+    /// Median rotation error, degrees (failed frames count as infinite).
+    pub median_rot_deg: f64,
+    /// Median PRJ, pixels (failed frames count as infinite); `None` when a row has no PRJ.
+    pub median_prj_px: Option<f64>,
+    /// AUC of PRJ over 0–10 px, 0–1 (failed frames count as infinite); `None` when a row has no PRJ.
+    pub auc_prj: Option<f64>,
+    /// Median translation error along the viewing ray, mm, signed (+ = too far; failed frames left out).
+    pub median_along_ray_mm: f64,
+    /// Median translation error across the viewing ray, mm (failed frames left out).
+    pub median_across_ray_mm: f64,
     /// Frames per second: frames / total step time.
     pub fps: f64,
     /// Cache hit rate, 0–1.
     pub cache_hit_rate: f64,
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return 0.0;
+impl Summary {
+    /// Fraction of frames below 5, 10, 15, 20 % of the diameter by ADD(-S): ADD-S for a symmetric object, ADD
+    /// otherwise.
+    pub fn add_or_adds_below(&self) -> [f64; 4] {
+        if self.symmetric {
+            self.adds_below
+        } else {
+            self.add_below
+        }
     }
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[(v.len() - 1) / 2]
+    /// AUC by ADD(-S).
+    pub fn auc_add_or_adds(&self) -> f64 {
+        if self.symmetric {
+            self.auc_adds
+        } else {
+            self.auc_add
+        }
+    }
 }
 
-/// Summarises records (any order) grouped by (method, mode, object). `diameter_mm` gives each object's
-/// diameter; objects it does not know are skipped.
+/// Summarises records (any order) grouped by (method, mode, object), each object's videos pooled. `diameter_mm`
+/// gives each object's diameter; objects it does not know are skipped.
 pub fn summarize(records: &[FrameRecord], diameter_mm: &dyn Fn(&str) -> Option<f64>) -> Vec<Summary> {
     let groups = crate::records::group_by(records, |r| (r.method.clone(), r.mode.clone(), r.object.clone()));
-    let mut out = Vec::new();
-    for ((method, mode, object), mut rows) in groups {
-        let Some(d) = diameter_mm(&object) else { continue };
-        rows.sort_by(|a, b| (a.video.as_str(), a.frame).cmp(&(b.video.as_str(), b.frame)));
-        let failed = |r: &FrameRecord| r.status == Status::Failed;
-        let add: Vec<f64> = rows
-            .iter()
-            .map(|r| if failed(r) { f64::INFINITY } else { r.add_mm })
-            .collect();
-        let adds: Vec<f64> = rows
-            .iter()
-            .map(|r| if failed(r) { f64::INFINITY } else { r.adds_mm })
-            .collect();
-        let add_m: Vec<f64> = add.iter().map(|v| v / 1000.0).collect();
-        let adds_m: Vec<f64> = adds.iter().map(|v| v / 1000.0).collect();
+    groups
+        .into_iter()
+        .filter_map(|((method, mode, object), rows)| {
+            let d = diameter_mm(&object)?;
+            Some(summarize_rows(method, mode, object, None, rows, d))
+        })
+        .collect()
+}
 
-        // jitter over unbroken runs of consecutive frames of one video
-        let mut runs: Vec<Vec<_>> = Vec::new();
-        let mut prev: Option<(&str, u32)> = None;
-        for r in &rows {
-            let contiguous = prev.is_some_and(|(v, f)| v == r.video && f + 1 == r.frame) && !r.relocalized;
-            if !contiguous {
-                runs.push(Vec::new());
-            }
-            prev = Some((r.video.as_str(), r.frame));
-            if let (Some(est), Some(gt)) = (pose_from_field(&r.est), pose_from_field(&r.gt)) {
-                runs.last_mut()
-                    .expect("a run")
-                    .push(crate::metrics::error_vectors(&est, &gt));
-            }
+/// Summarises records grouped by (method, mode, video, object): one summary per clip and object, as the per-clip
+/// tables show them.
+pub fn summarize_clips(records: &[FrameRecord], diameter_mm: &dyn Fn(&str) -> Option<f64>) -> Vec<Summary> {
+    let groups = crate::records::group_by(records, |r| {
+        (r.method.clone(), r.mode.clone(), r.video.clone(), r.object.clone())
+    });
+    groups
+        .into_iter()
+        .filter_map(|((method, mode, video, object), rows)| {
+            let d = diameter_mm(&object)?;
+            Some(summarize_rows(method, mode, object, Some(video), rows, d))
+        })
+        .collect()
+}
+
+fn summarize_rows(
+    method: String,
+    mode: String,
+    object: String,
+    video: Option<String>,
+    mut rows: Vec<&FrameRecord>,
+    d: f64,
+) -> Summary {
+    rows.sort_by(|a, b| (a.video.as_str(), a.frame).cmp(&(b.video.as_str(), b.frame)));
+    let failed = |r: &FrameRecord| r.status == Status::Failed;
+    // a failed frame's error counts as infinite in every accuracy figure
+    let errors = |f: &dyn Fn(&FrameRecord) -> f64| -> Vec<f64> {
+        rows.iter()
+            .map(|r| if failed(r) { f64::INFINITY } else { f(r) })
+            .collect()
+    };
+    let add = errors(&|r| r.add_mm);
+    let adds = errors(&|r| r.adds_mm);
+    let rot = errors(&|r| r.rot_err_deg);
+    let prj: Option<Vec<f64>> = rows
+        .iter()
+        .map(|r| if failed(r) { Some(f64::INFINITY) } else { r.prj_px })
+        .collect();
+    let add_m: Vec<f64> = add.iter().map(|v| v / 1000.0).collect();
+    let adds_m: Vec<f64> = adds.iter().map(|v| v / 1000.0).collect();
+    let ok_rows = || rows.iter().filter(|r| !failed(r));
+
+    // jitter over unbroken runs of consecutive frames of one video
+    let mut runs: Vec<Vec<_>> = Vec::new();
+    let mut prev: Option<(&str, u32)> = None;
+    for r in &rows {
+        let contiguous = prev.is_some_and(|(v, f)| v == r.video && f + 1 == r.frame) && !r.relocalized;
+        if !contiguous {
+            runs.push(Vec::new());
         }
-        let (jitter_mm, jitter_deg) = pooled_jitter(&runs);
-        let total_ms: f64 = rows.iter().map(|r| r.ms_total).sum();
-        let n = rows.len();
-        out.push(Summary {
-            method,
-            mode,
-            object,
-            diameter_mm: d,
-            frames: n,
-            failures: rows.iter().filter(|r| failed(r)).count(),
-            relocalizations: rows.iter().filter(|r| r.relocalized).count(),
-            add_below: THRESHOLDS.map(|t| fraction_below(&add, t * d)),
-            adds_below: THRESHOLDS.map(|t| fraction_below(&adds, t * d)),
-            auc_add: auc(&add_m, 0.1),
-            auc_adds: auc(&adds_m, 0.1),
-            jitter_mm,
-            jitter_deg,
-            median_add_mm: median(add),
-            fps: if total_ms > 0.0 {
-                n as f64 / (total_ms / 1000.0)
-            } else {
-                0.0
-            },
-            cache_hit_rate: if n > 0 {
-                rows.iter().filter(|r| r.cache_hit).count() as f64 / n as f64
-            } else {
-                0.0
-            },
-        });
+        prev = Some((r.video.as_str(), r.frame));
+        if let (Some(est), Some(gt)) = (pose_from_field(&r.est), pose_from_field(&r.gt)) {
+            runs.last_mut()
+                .expect("a run")
+                .push(crate::metrics::error_vectors(&est, &gt));
+        }
     }
-    out
+    let (jitter_mm, jitter_deg) = pooled_jitter(&runs);
+    let total_ms: f64 = rows.iter().map(|r| r.ms_total).sum();
+    let n = rows.len();
+    Summary {
+        symmetric: datasets::models::is_symmetric(&object),
+        method,
+        mode,
+        object,
+        video,
+        diameter_mm: d,
+        frames: n,
+        failures: rows.iter().filter(|r| failed(r)).count(),
+        tracker_failures: rows
+            .iter()
+            .filter(|r| failed(r) && !r.reason.is_empty() && r.reason != crate::protocol::REASON_THRESHOLDS)
+            .count(),
+        relocalizations: rows.iter().filter(|r| r.relocalized).count(),
+        add_below: THRESHOLDS.map(|t| fraction_below(&add, t * d)),
+        adds_below: THRESHOLDS.map(|t| fraction_below(&adds, t * d)),
+        auc_add: auc(&add_m, 0.1),
+        auc_adds: auc(&adds_m, 0.1),
+        jitter_mm,
+        jitter_deg,
+        median_add_mm: median(add),
+        median_rot_deg: median(rot),
+        median_prj_px: prj.as_ref().map(|p| median(p.iter().copied())),
+        auc_prj: prj.as_ref().map(|p| auc(p, PRJ_AUC_MAX_PX)),
+        median_along_ray_mm: median(ok_rows().filter_map(|r| r.along_ray_mm)),
+        median_across_ray_mm: median(ok_rows().filter_map(|r| r.across_ray_mm)),
+        fps: if total_ms > 0.0 {
+            n as f64 / (total_ms / 1000.0)
+        } else {
+            0.0
+        },
+        cache_hit_rate: if n > 0 {
+            rows.iter().filter(|r| r.cache_hit).count() as f64 / n as f64
+        } else {
+            0.0
+        },
+    }
 }
 
 /// Reads and merges the per-frame CSVs of runs (or shards) and summarises them with the BOP diameters of
@@ -159,6 +232,7 @@ pub(crate) fn test_summary(mode: &str, object: &str, add15: f64, relocalizations
         median_add_mm: 1.0,
         fps: 10.0,
         cache_hit_rate: 0.5,
+        ..Default::default()
     }
 }
 

@@ -154,23 +154,44 @@ pub fn paper_table_md(
     out
 }
 
-/// The second table: per object and mode, frames, AUC of ADD / ADD-S (0–10 cm), relocalisations, failures,
+/// A value with `prec` decimals; infinite as `∞` (a median over mostly failed frames), NaN or missing as `–`.
+pub fn num(v: f64, prec: usize) -> String {
+    if v.is_nan() {
+        "–".into()
+    } else if v.is_infinite() {
+        if v > 0.0 { "∞" } else { "−∞" }.into()
+    } else {
+        format!("{v:.prec$}")
+    }
+}
+
+/// [`num`] of an optional value.
+pub fn opt(v: Option<f64>, prec: usize) -> String {
+    v.map(|x| num(x, prec)).unwrap_or_else(|| "–".into())
+}
+
+/// The second table: per object and mode, frames, AUC of ADD / ADD-S (0–10 cm) and of PRJ (0–10 px), the medians
+/// of ADD, PRJ and the rotation error, the translation error along the viewing ray, relocalisations, failures,
 /// jitter and fps, for every method in `summaries`.
 pub fn detail_table_md(summaries: &[Summary]) -> String {
     let mut out = String::new();
-    let _ = writeln!(out, "| method | mode | object | frames | AUC ADD | AUC ADD-S | median ADD (mm) | relocalizations | failures | jitter (mm) | jitter (°) | cache hits | fps |");
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(out, "| method | mode | object | frames | AUC ADD | AUC ADD-S | PRJ-AUC | median ADD (mm) | median PRJ (px) | median rot (°) | along ray (mm) | relocalizations | failures | jitter (mm) | jitter (°) | cache hits | fps |");
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for s in summaries {
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} | {:.3} | {:.3} | {:.1} | {} | {} | {:.2} | {:.3} | {:.2} | {:.1} |",
+            "| {} | {} | {} | {} | {:.3} | {:.3} | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.3} | {:.2} | {:.1} |",
             s.method,
             s.mode,
             s.object,
             s.frames,
             s.auc_add,
             s.auc_adds,
-            s.median_add_mm,
+            opt(s.auc_prj, 3),
+            num(s.median_add_mm, 1),
+            opt(s.median_prj_px, 2),
+            num(s.median_rot_deg, 2),
+            num(s.median_along_ray_mm, 1),
             s.relocalizations,
             s.failures,
             s.jitter_mm,
@@ -182,16 +203,16 @@ pub fn detail_table_md(summaries: &[Summary]) -> String {
     out
 }
 
-/// One row per (method, mode, object): ADD and ADD-S at 15 % and 20 % of the diameter, AUC, relocalisations —
-/// the compact comparison of methods and ablations measured on the same frames.
+/// One row per (method, mode, object): ADD and ADD-S at 15 % and 20 % of the diameter, AUC, PRJ-AUC and median
+/// PRJ, relocalisations — the compact comparison of methods and ablations measured on the same frames.
 pub fn compare_table_md(summaries: &[Summary]) -> String {
     let mut out = String::from(
-        "| method | mode | object | ADD 15% | ADD 20% | ADD-S 15% | ADD-S 20% | AUC ADD | relocalizations |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| method | mode | object | ADD 15% | ADD 20% | ADD-S 15% | ADD-S 20% | AUC ADD | PRJ-AUC | median PRJ (px) | median rot (°) | failures | relocalizations |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for s in summaries {
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {} |",
+            "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {} | {} |",
             s.method,
             s.mode,
             s.object,
@@ -200,32 +221,135 @@ pub fn compare_table_md(summaries: &[Summary]) -> String {
             s.adds_below[2],
             s.adds_below[3],
             s.auc_add,
+            opt(s.auc_prj, 3),
+            opt(s.median_prj_px, 2),
+            num(s.median_rot_deg, 2),
+            s.failures,
             s.relocalizations
         );
     }
     out
 }
 
-/// All summaries as CSV (one row per method, mode, object).
-pub fn summaries_csv(summaries: &[Summary]) -> String {
-    let mut out = String::from("method,mode,object,diameter_mm,frames,failures,relocalizations,add_5,add_10,add_15,add_20,adds_5,adds_10,adds_15,adds_20,auc_add,auc_adds,median_add_mm,jitter_mm,jitter_deg,cache_hit_rate,fps\n");
-    for s in summaries {
-        let f = |a: [f64; 4]| a.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>().join(",");
+/// The per-clip table: one row per (video, object, method, mode), methods in `order` first — ADD(-S) and ADD-S
+/// below 15 % / 20 % of the diameter, their AUCs (0–10 cm), median PRJ and PRJ-AUC (0–10 px), median rotation
+/// error and ADD, failed frames (with, in brackets, those the tracker could not refine), jitter and fps. A
+/// symmetric object's name carries a `†` (its ADD(-S) is ADD-S).
+pub fn clips_table_md(summaries: &[Summary], order: &[&str]) -> String {
+    let mut rows: Vec<&Summary> = summaries.iter().collect();
+    let rank = |m: &str| order.iter().position(|o| *o == m).unwrap_or(order.len());
+    rows.sort_by(|a, b| {
+        (a.video.as_deref(), &a.object, rank(&a.method), &a.method, &a.mode).cmp(&(
+            b.video.as_deref(),
+            &b.object,
+            rank(&b.method),
+            &b.method,
+            &b.mode,
+        ))
+    });
+    let mut out = String::new();
+    let _ = writeln!(out, "| video | object | method | mode | frames | ADD(-S) 15% | ADD(-S) 20% | ADD-S 15% | ADD-S 20% | AUC ADD(-S) | AUC ADD-S | median PRJ (px) | PRJ-AUC | median rot (°) | median ADD (mm) | failed | jitter (mm) | fps |");
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for s in rows {
+        let a = s.add_or_adds_below();
+        let failed = if s.tracker_failures > 0 {
+            format!("{} ({})", s.failures, s.tracker_failures)
+        } else {
+            s.failures.to_string()
+        };
         let _ = writeln!(
             out,
-            "{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.2},{:.4},{:.4},{:.3},{:.2}",
+            "| {} | {}{} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {} | {} | {:.2} | {} |",
+            s.video.as_deref().unwrap_or("all"),
+            s.object,
+            if s.symmetric { " †" } else { "" },
             s.method,
             s.mode,
+            s.frames,
+            a[2],
+            a[3],
+            s.adds_below[2],
+            s.adds_below[3],
+            s.auc_add_or_adds(),
+            s.auc_adds,
+            opt(s.median_prj_px, 2),
+            opt(s.auc_prj, 3),
+            num(s.median_rot_deg, 2),
+            num(s.median_add_mm, 1),
+            failed,
+            s.jitter_mm,
+            crate::baselines_table::fps_cell(s.fps)
+        );
+    }
+    out
+}
+
+/// The per-method summary of a per-clip table: per (method, mode), the mean over its clip-objects of AUC
+/// ADD(-S), PRJ-AUC, median PRJ and median rotation error, the failed frames over all frames, and the fps over
+/// all frames — the at-a-glance rows of `results/real.md`.
+pub fn clips_overview_md(summaries: &[Summary], order: &[&str]) -> String {
+    let mut keys: Vec<(String, String)> = summaries.iter().map(|s| (s.method.clone(), s.mode.clone())).collect();
+    keys.sort();
+    keys.dedup();
+    let rank = |m: &str| order.iter().position(|o| *o == m).unwrap_or(order.len());
+    keys.sort_by(|a, b| (rank(&a.0), &a.0, &a.1).cmp(&(rank(&b.0), &b.0, &b.1)));
+    let mut out = String::from(
+        "| method | mode | clip-objects | frames | failed | mean AUC ADD(-S) | mean PRJ-AUC | mean of median PRJ (px) | mean of median rot (°) | fps |\n|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for (m, mode) in keys {
+        let rows: Vec<&Summary> = summaries.iter().filter(|s| s.method == m && s.mode == mode).collect();
+        let n = rows.len() as f64;
+        let frames: usize = rows.iter().map(|s| s.frames).sum();
+        let failed: usize = rows.iter().map(|s| s.failures).sum();
+        let mean = |f: &dyn Fn(&Summary) -> f64| rows.iter().map(|s| f(s)).sum::<f64>() / n;
+        let mean_opt = |f: &dyn Fn(&Summary) -> Option<f64>| rows.iter().map(|s| f(s)).sum::<Option<f64>>().map(|t| t / n);
+        let seconds: f64 = rows
+            .iter()
+            .map(|s| if s.fps > 0.0 { s.frames as f64 / s.fps } else { 0.0 })
+            .sum();
+        let _ = writeln!(
+            out,
+            "| {m} | {mode} | {} | {frames} | {failed} | {:.3} | {} | {} | {} | {} |",
+            rows.len(),
+            mean(&|s| s.auc_add_or_adds()),
+            opt(mean_opt(&|s| s.auc_prj), 3),
+            opt(mean_opt(&|s| s.median_prj_px), 2),
+            num(mean(&|s| s.median_rot_deg), 2),
+            crate::baselines_table::fps_cell(if seconds > 0.0 { frames as f64 / seconds } else { 0.0 })
+        );
+    }
+    out
+}
+
+/// All summaries as CSV (one row per method, mode, object, and video for a per-clip summary).
+pub fn summaries_csv(summaries: &[Summary]) -> String {
+    let mut out = String::from("method,mode,video,object,symmetric,diameter_mm,frames,failures,tracker_failures,relocalizations,add_5,add_10,add_15,add_20,adds_5,adds_10,adds_15,adds_20,auc_add,auc_adds,median_add_mm,median_rot_deg,median_prj_px,auc_prj,median_along_ray_mm,median_across_ray_mm,jitter_mm,jitter_deg,cache_hit_rate,fps\n");
+    for s in summaries {
+        let f = |a: [f64; 4]| a.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>().join(",");
+        let o = |v: Option<f64>, p: usize| v.map(|x| format!("{x:.p$}")).unwrap_or_default();
+        let _ = writeln!(
+            out,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.2},{:.3},{},{},{:.2},{:.2},{:.4},{:.4},{:.3},{:.2}",
+            s.method,
+            s.mode,
+            s.video.as_deref().unwrap_or(""),
             s.object,
+            s.symmetric,
             s.diameter_mm,
             s.frames,
             s.failures,
+            s.tracker_failures,
             s.relocalizations,
             f(s.add_below),
             f(s.adds_below),
             s.auc_add,
             s.auc_adds,
             s.median_add_mm,
+            s.median_rot_deg,
+            o(s.median_prj_px, 3),
+            o(s.auc_prj, 4),
+            s.median_along_ray_mm,
+            s.median_across_ray_mm,
             s.jitter_mm,
             s.jitter_deg,
             s.cache_hit_rate,

@@ -361,6 +361,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         std::fs::remove_file(&summary).with_context(|| format!("{}", summary.display()))?;
     }
     std::fs::write(args.out.join("config.json"), serde_json::to_string_pretty(&cfg)?)?;
+    let videos: Vec<&str> = cfg.jobs.iter().map(|j| j.video.as_str()).collect();
+    harness::run_data::write_data(&args.out, &harness::run_data::of_dataset(&cfg.dataset, &videos)?)?;
     // A resumed run keeps the builds that tracked its earlier frames (an unrecorded one if it has frames but no record).
     let has_frames = std::fs::metadata(&cfg.out_csv).map(|m| m.len() > 0).unwrap_or(false);
     harness::provenance::record_run(

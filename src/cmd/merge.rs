@@ -1,7 +1,7 @@
 //! `pixtrack merge`: combines the outputs of `pixtrack eval --shard i/N` jobs (or of separate runs) into one run
 //! folder — the merged per-frame CSV, `summary.json`, the BOP results CSV per method, the builds that tracked the inputs
-//! (`code.json`) and the protocol they were scored under (`protocol.json`; inputs scored under different protocols are
-//! refused) — what one unsharded `pixtrack eval` would have written, so `pixtrack table` and `pixtrack nightly` take
+//! (`code.json`), the protocol they were scored under (`protocol.json`) and the data they were tracked on
+//! (`data.json`; inputs of different protocols, or of real frames and a twin, are refused) — what one unsharded `pixtrack eval` would have written, so `pixtrack table` and `pixtrack nightly` take
 //! it unchanged.
 
 use anyhow::{bail, Context};
@@ -76,6 +76,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     // The protocol the inputs were scored under (their config.json), which they must share.
     let protocol = harness::run_protocol::common_protocol(&args.inputs)?;
+    // The data they were tracked on (their data.json), which they must share too.
+    let data = harness::run_data::common_data(&args.inputs)?;
     let out_csv = args.out.join("frames.csv");
     if out_csv.exists() {
         bail!("{}: exists; merge into a new folder", out_csv.display());
@@ -91,6 +93,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if let Some(p) = &protocol {
         harness::run_protocol::write_protocol(&args.out, p)?;
+    }
+    if let Some(d) = &data {
+        harness::run_data::write_data(&args.out, d)?;
     }
     eprintln!(
         "{} rows from {} inputs merged into {}",

@@ -28,7 +28,10 @@ pub struct Args {
     /// With --run-csv: only rows of this mode (rgb / rgbd), when the CSV holds several.
     #[arg(long)]
     pub mode: Option<String>,
-    /// Output PNG.
+    /// With --run-csv: only rows of this method (e.g. pixtrack), when the CSV holds several.
+    #[arg(long)]
+    pub method: Option<String>,
+    /// Output image: PNG, or JPEG when the name ends in .jpg (a quarter of the size, for committed figures).
     #[arg(long)]
     pub out: PathBuf,
     /// YCB root (meshes and model frames). Default: $YCB_ROOT, else ../shared/ycb.
@@ -62,6 +65,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     && r.frame == args.frame
                     && r.object == name
                     && args.mode.as_ref().is_none_or(|m| &r.mode == m)
+                    && args.method.as_ref().is_none_or(|m| &r.method == m)
             })
             .map(|r| {
                 harness::records::pose_from_field(&r.est)

@@ -31,7 +31,16 @@ pub struct Args {
     /// ratio of --method's fps to each method's) to this Markdown file (`make baselines`).
     #[arg(long)]
     pub baselines: Option<PathBuf>,
-    /// Preamble paragraphs of the --baselines or --compare file (what was run, with which binary, on which machine).
+    /// Instead of the paper tables, write the per-clip report (`results/real.md`) to this Markdown file: one section
+    /// per protocol of the inputs' run folders, each with an overview per method and mode and one row per clip,
+    /// object, method and mode; the same numbers as CSV beside it (`.csv`).
+    #[arg(long)]
+    pub clips: Option<PathBuf>,
+    /// Title of the --clips report (the data and protocol are appended).
+    #[arg(long, default_value = "Per-clip tracking results")]
+    pub title: String,
+    /// Preamble paragraphs of the --baselines, --compare or --clips file (what was run, with which binary, on which
+    /// machine).
     #[arg(long)]
     pub note: Vec<String>,
     /// YCB root (diameters from models/model_frames.json). Default: $YCB_ROOT, else ../shared/ycb.
@@ -52,13 +61,25 @@ pub struct Args {
 /// Writes the tables.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let frames = YcbRoot::discover(args.ycb_root.as_deref())?.model_frames()?;
+    if let Some(path) = &args.clips {
+        let diam = |o: &str| frames.get(o).ok().map(|x| x.bop_diameter_mm);
+        let r = harness::clips_report::clips_report(&args.csv, &diam, &args.title, &args.note)?;
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).ok();
+        }
+        std::fs::write(path, &r.markdown).with_context(|| format!("{}", path.display()))?;
+        let csv = path.with_extension("csv");
+        std::fs::write(&csv, &r.csv).with_context(|| format!("{}", csv.display()))?;
+        print!("{}", r.markdown);
+        return Ok(());
+    }
     let (records, s) = harness::summary::summarize_csvs(&args.csv, &frames)?;
-    let code = harness::provenance::runs_line(&args.csv)?;
-    let protocol = harness::run_protocol::protocol_line(&args.csv)?;
+    let head = harness::preamble::preamble(&args.csv, &records)?;
+    let context = harness::preamble::title_suffix(&args.csv)?;
     if let Some(path) = &args.baselines {
         let order = ["pixtrack", "keyframes", "icp", "pnp", "hold"];
         let md = format!(
-            "# Baselines on the same frames\n\n{}\n\n{code}\n\n{protocol}\n\nSame frames, same protocol; ADD columns: \
+            "# Baselines on the same frames — {context}\n\n{head}\n\n{}\n\nSame frames, same protocol; ADD columns: \
              fraction of frames below 15 % / 20 % of the diameter; fps measured in the same run on the same machine; \
              last column: {} fps ÷ the row's fps (above 1: {} is faster).\n\n{}",
             args.note.join("\n\n"),
@@ -89,7 +110,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         };
         let notes: String = args.note.iter().map(|n| format!("{n}\n\n")).collect();
         let md = format!(
-            "# Method and ablation comparison\n\n{notes}{code}\n\n{protocol}\n\nSame frames, same run protocol. ADD \
+            "# Method and ablation comparison — {context}\n\n{head}\n\n{notes}Same frames, same run protocol. ADD \
              columns: fraction of frames below 15 % / 20 % of the diameter.\n\n{}\n{}{curves}",
             harness::table::compare_table_md(&s),
             harness::table::detail_table_md(&s)
@@ -118,8 +139,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         )
     };
     let md = format!(
-        "# Table 1 layout — {}\n\nFraction of frames with ADD / ADD-S below 15 % and 20 % of the object diameter \
-         (every frame counts; failed frames are failures).\n\n{code}\n\n{protocol}\n\n{}\n## Details\n\n{}{curves}",
+        "# Table 1 layout — {}, {context}\n\n{head}\n\nFraction of frames with ADD / ADD-S below 15 % and 20 % of \
+         the object diameter (every frame counts; failed frames are failures).\n\n{}\n## Details\n\n{}{curves}",
         args.method,
         harness::table::paper_table_md(&s, &args.method, &args.objects, reference.as_ref()),
         harness::table::detail_table_md(&s)
