@@ -179,7 +179,7 @@ ABL_VIDEOS    ?= 0050 0052
 ABL_FRAMES    ?= 1:100
 ABLATIONS     ?= depth-jacobian-off no-occlusion no-cache rgb-features no-robust mesh-template static-keyframe no-motion-prior no-shading
 
-.PHONY: paper-table paper-table-noreloc occluders overlays ablations nightly bench-track
+.PHONY: paper-table paper-table-noreloc occluders overlays ablations ablations-real nightly bench-track
 
 NIGHTLY_OBJECTS ?= 006_mustard_bottle
 NIGHTLY_VIDEOS  ?= 0050
@@ -247,7 +247,7 @@ overlays: ## contour overlays (GT green, estimate magenta) of the paper run -> r
 	    --run-csv $(RUNS)/paper/$${o}_$$m/frames.csv --out results/overlays/$${o}_$${v}_$${f}_$$m.png || exit 1; \
 	done; done
 
-ablations: build-release ## each ablation vs the full method on $(ABL_OBJ), twin $(ABL_VIDEOS), frames $(ABL_FRAMES) -> results/ablations.md
+ablations: build-release ## each ablation vs the full method on $(ABL_OBJ), twin $(ABL_VIDEOS), frames $(ABL_FRAMES) -> results/ablations.md; and on the real clips -> results/ablations_real.md
 	@[ -f work/objects/$(ABL_OBJ)/manifest.json ] || $(MAKE) nerf OBJ=$(ABL_OBJ)
 	@$(MAKE) twin TWIN_VIDEOS="$(ABL_VIDEOS)"
 	rm -rf $(RUNS)/ablations
@@ -259,16 +259,35 @@ ablations: build-release ## each ablation vs the full method on $(ABL_OBJ), twin
 	    --out $(RUNS)/ablations/$${a}_$$m > /dev/null || exit 1; \
 	done; done
 	$(PIXTRACK) table $(RUNS)/ablations/*/frames.csv --compare results/ablations.md
+	@$(MAKE) --no-print-directory ablations-real
 
-nightly: build-release ## fixed subset in both modes vs results/baseline.json -> results/nightly/DATE.md, history.csv; fails on regression
-	@for o in $(NIGHTLY_OBJECTS); do [ -f work/objects/$$o/manifest.json ] || $(MAKE) nerf OBJ=$$o || exit 1; done
+ablations-real: build-release ## each ablation vs the full method on the real clips (the paper objects they hold, no relocalisation) -> results/ablations_real.md
+	@objs="$(call real_present,$(REAL_OBJECTS))"; \
+	for o in $$objs; do [ -f work/objects/$$o/manifest.json ] || $(MAKE) nerf OBJ=$$o || exit 1; done; \
+	rm -rf $(RUNS)/ablations_real; \
+	for m in rgb rgbd; do for a in full $(ABLATIONS); do \
+	  case "$$m:$$a" in rgb:depth-jacobian-off|rgb:no-occlusion|rgbd:no-motion-prior|rgbd:no-shading) continue;; esac; \
+	  abl=$$( [ $$a = full ] || echo --ablation $$a ); \
+	  $(PIXTRACK) eval --method pixtrack --template nerf $$abl --dataset $(REAL_ROOT) --objects $$(echo $$objs | tr ' ' ,) \
+	    --videos $(subst $(space),$(comma),$(REAL_VIDEOS)) --frames $(REAL_FRAMES) --mode $$m --reloc none \
+	    --out $(RUNS)/ablations_real/$${a}_$$m > /dev/null || exit 1; \
+	done; done
+	$(PIXTRACK) table $(RUNS)/ablations_real/*/frames.csv --compare results/ablations_real.md \
+	  --note "Command: \`make ablations-real\` (real clips $(REAL_VIDEOS), frames $(REAL_FRAMES), each object's clips pooled; what each switch does on these clips is summarised in results/README.md)."
+
+nightly: build-release ## fixed twin subset and the real clips, both modes, vs results/baseline.json -> results/nightly/DATE.md, history.csv; fails on regression
+	@for o in $(NIGHTLY_OBJECTS) $(call real_present,$(REAL_OBJECTS)); do [ -f work/objects/$$o/manifest.json ] || $(MAKE) nerf OBJ=$$o || exit 1; done
 	@$(MAKE) twin TWIN_VIDEOS="$(NIGHTLY_VIDEOS)"
 	rm -rf $(RUNS)/nightly
 	@for m in rgb rgbd; do \
 	  $(PIXTRACK) eval --method pixtrack --template nerf --dataset $(TWIN_OUT) --objects $(subst $(space),$(comma),$(NIGHTLY_OBJECTS)) \
 	    --videos $(subst $(space),$(comma),$(NIGHTLY_VIDEOS)) --frames $(NIGHTLY_FRAMES) --mode $$m --out $(RUNS)/nightly/$$m > /dev/null || exit 1; \
+	  $(PIXTRACK) eval --method pixtrack --template nerf --dataset $(REAL_ROOT) \
+	    --objects $(subst $(space),$(comma),$(call real_present,$(REAL_OBJECTS))) --videos $(subst $(space),$(comma),$(REAL_VIDEOS)) \
+	    --frames $(REAL_FRAMES) --mode $$m --reloc none --out $(RUNS)/nightly/real_$$m > /dev/null || exit 1; \
 	done
-	$(PIXTRACK) nightly $(RUNS)/nightly/rgb/frames.csv $(RUNS)/nightly/rgbd/frames.csv $(if $(UPDATE_BASELINE),--update-baseline,)
+	$(PIXTRACK) nightly $(RUNS)/nightly/rgb/frames.csv $(RUNS)/nightly/rgbd/frames.csv \
+	  $(RUNS)/nightly/real_rgb/frames.csv $(RUNS)/nightly/real_rgbd/frames.csv $(if $(UPDATE_BASELINE),--update-baseline,)
 
 # Real clips: the NeRF-template tracker on BENCH_FRAMES of one twin video per paper object (BENCH_TRACKS,
 # object:video), RGB and RGB-D, cache on and off, BENCH_REPEATS interleaved repetitions -> results/bench_track.md.

@@ -49,11 +49,7 @@ pub fn average(rows: &[&Summary]) -> Option<Summary> {
         median_add_mm: mean(&|s| s.median_add_mm),
         median_rot_deg: mean(&|s| s.median_rot_deg),
         tracker_failures: rows.iter().map(|s| s.tracker_failures).sum(),
-        median_prj_px: rows
-            .iter()
-            .map(|s| s.median_prj_px)
-            .sum::<Option<f64>>()
-            .map(|t| t / n),
+        median_prj_px: rows.iter().map(|s| s.median_prj_px).sum::<Option<f64>>().map(|t| t / n),
         auc_prj: rows.iter().map(|s| s.auc_prj).sum::<Option<f64>>().map(|t| t / n),
         fps: if seconds > 0.0 { frames as f64 / seconds } else { 0.0 },
         cache_hit_rate: mean(&|s| s.cache_hit_rate),

@@ -188,7 +188,10 @@ mod tests {
         assert_eq!((d.kind, d.variant.as_deref()), (DataKind::Twin, Some("ideal")));
         let cal = t.path().join("cal");
         twin_root(&cal, "0001", Some("calibrated"));
-        assert_eq!(of_dataset(&cal, &["0001"]).unwrap().variant.as_deref(), Some("calibrated"));
+        assert_eq!(
+            of_dataset(&cal, &["0001"]).unwrap().variant.as_deref(),
+            Some("calibrated")
+        );
         let real = t.path().join("real");
         std::fs::create_dir_all(&real).unwrap();
         assert_eq!(of_dataset(&real, &["0001"]).unwrap().kind, DataKind::Real);
@@ -218,7 +221,10 @@ mod tests {
         write_data(&a, &real).unwrap();
         write_data(&b, &twin).unwrap();
         let line = data_line(&[a.clone(), b.clone(), c.clone()]).unwrap();
-        assert!(line.contains("real YCB-Video frames (`../shared/ycb`) (1 run)"), "{line}");
+        assert!(
+            line.contains("real YCB-Video frames (`../shared/ycb`) (1 run)"),
+            "{line}"
+        );
         assert!(line.contains("digital twin `work/twin` (ideal"), "{line}");
         assert!(line.contains("not recorded (1 run)"), "{line}");
         let e = common_data(&[a.clone(), b.clone()]).unwrap_err().to_string();

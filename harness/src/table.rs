@@ -176,7 +176,10 @@ pub fn opt(v: Option<f64>, prec: usize) -> String {
 pub fn detail_table_md(summaries: &[Summary]) -> String {
     let mut out = String::new();
     let _ = writeln!(out, "| method | mode | object | frames | AUC ADD | AUC ADD-S | PRJ-AUC | median ADD (mm) | median PRJ (px) | median rot (°) | along ray (mm) | relocalizations | failures | jitter (mm) | jitter (°) | cache hits | fps |");
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(
+        out,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
     for s in summaries {
         let _ = writeln!(
             out,
@@ -249,7 +252,10 @@ pub fn clips_table_md(summaries: &[Summary], order: &[&str]) -> String {
     });
     let mut out = String::new();
     let _ = writeln!(out, "| video | object | method | mode | frames | ADD(-S) 15% | ADD(-S) 20% | ADD-S 15% | ADD-S 20% | AUC ADD(-S) | AUC ADD-S | median PRJ (px) | PRJ-AUC | median rot (°) | median ADD (mm) | failed | jitter (mm) | fps |");
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(
+        out,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
     for s in rows {
         let a = s.add_or_adds_below();
         let failed = if s.tracker_failures > 0 {
@@ -302,7 +308,8 @@ pub fn clips_overview_md(summaries: &[Summary], order: &[&str]) -> String {
         let frames: usize = rows.iter().map(|s| s.frames).sum();
         let failed: usize = rows.iter().map(|s| s.failures).sum();
         let mean = |f: &dyn Fn(&Summary) -> f64| rows.iter().map(|s| f(s)).sum::<f64>() / n;
-        let mean_opt = |f: &dyn Fn(&Summary) -> Option<f64>| rows.iter().map(|s| f(s)).sum::<Option<f64>>().map(|t| t / n);
+        let mean_opt =
+            |f: &dyn Fn(&Summary) -> Option<f64>| rows.iter().map(|s| f(s)).sum::<Option<f64>>().map(|t| t / n);
         let seconds: f64 = rows
             .iter()
             .map(|s| if s.fps > 0.0 { s.frames as f64 / s.fps } else { 0.0 })

@@ -3,7 +3,7 @@
 
 use anyhow::{bail, Context};
 use datasets::root::YcbRoot;
-use harness::regression::{compare, report_md, Baseline};
+use harness::regression::{compare, report_md, Baseline, Data, Tracked};
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -76,16 +76,43 @@ fn upgrade_history(path: &std::path::Path) -> anyhow::Result<()> {
     }
 }
 
+/// Tonight's summaries with the data they were tracked on: the twin runs' objects pooled over their videos, the
+/// real runs' one per clip.
+fn tracked_summaries(csvs: &[PathBuf], frames: &datasets::models::ModelFrames) -> anyhow::Result<Vec<Tracked>> {
+    let (mut real, mut twin) = (Vec::new(), Vec::new());
+    for c in csvs {
+        let dir = harness::provenance::run_dir_of(c);
+        let rows = harness::records::read_records(c)?;
+        match harness::run_data::read_data(&dir)? {
+            Some(d) if d.kind == harness::run_data::DataKind::Real => real.extend(rows),
+            _ => twin.extend(rows),
+        }
+    }
+    let diam = |o: &str| frames.get(o).ok().map(|x| x.bop_diameter_mm);
+    let tag = |data: Data| move |summary| Tracked { data, summary };
+    let mut out: Vec<Tracked> = harness::summary::summarize(&twin, &diam)
+        .into_iter()
+        .map(tag(Data::Twin))
+        .collect();
+    out.extend(
+        harness::summary::summarize_clips(&real, &diam)
+            .into_iter()
+            .map(tag(Data::Real)),
+    );
+    Ok(out)
+}
+
 /// Runs the comparison.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let frames = YcbRoot::discover(args.ycb_root.as_deref())?.model_frames()?;
     let (records, summaries) = harness::summary::summarize_csvs(&args.csv, &frames)?;
+    let tracked = tracked_summaries(&args.csv, &frames)?;
     let date = today();
     let code_line = harness::provenance::runs_line(&args.csv)?;
     let code = harness::provenance::runs_short(&args.csv)?;
     if args.update_baseline {
         let b = Baseline::from_summaries(
-            &summaries,
+            &tracked,
             &format!("made by `pixtrack nightly --update-baseline` on {date} from runs tracked by code {code}"),
         );
         std::fs::write(&args.baseline, serde_json::to_string_pretty(&b)?)
@@ -100,9 +127,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(&args.baseline)
         .with_context(|| format!("{} (make one with --update-baseline)", args.baseline.display()))?;
     let base: Baseline = serde_json::from_str(&text).with_context(|| format!("{}", args.baseline.display()))?;
-    let deltas = compare(&summaries, &base);
+    let deltas = compare(&tracked, &base);
     std::fs::create_dir_all(&args.report_dir)?;
-    let mut report = report_md(&date, &deltas, &code_line);
+    let head = format!(
+        "{}\n\n{}\n\n{code_line}\n\n{}",
+        harness::run_data::data_line(&args.csv)?,
+        harness::run_protocol::protocol_line(&args.csv)?,
+        harness::preamble::rows_line(&records)
+    );
+    let mut report = report_md(&date, &deltas, &head);
     if !args.no_plots {
         // Tonight's pictures beside the report: per-frame ADD of each track and the accuracy curves.
         let pic_dir = args.report_dir.join(&date);
