@@ -14,9 +14,18 @@ pub(crate) fn ycb_root() -> Option<PathBuf> {
     if p.join("models").is_dir() {
         Some(p)
     } else {
-        eprintln!("SKIP: no YCB data at {} (set YCB_ROOT)", p.display());
+        missing_data(&format!("no YCB data at {} (set YCB_ROOT)", p.display()));
         None
     }
+}
+
+/// A test whose data is missing skips with `what` — except under `CI=true`, where it fails: CI has the data, so its
+/// absence there is a broken set-up, not a reason to pass.
+pub(crate) fn missing_data(what: &str) {
+    if std::env::var("CI").is_ok_and(|v| v == "true") {
+        panic!("CI=true and the test's data is missing: {what}");
+    }
+    eprintln!("SKIP: {what}");
 }
 
 fn run_json(args: &[&str]) -> serde_json::Value {

@@ -329,3 +329,43 @@ fn eval_with_occluders_takes_another_objects_run_of_the_same_protocol() {
         "{err}"
     );
 }
+
+/// `results/real.md` is a pure function of the committed per-frame CSVs: `pixtrack table --clips` on them gives
+/// every table line of it again (the `Code:` line says which binary tabulated it, so it is left out).
+#[test]
+fn the_real_report_is_recomputed_from_its_committed_per_frame_csvs() {
+    let Some(root) = ycb_root() else { return };
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let committed = repo.join("results/real.md");
+    let csvs: Vec<std::path::PathBuf> = ["none", "oracle"]
+        .iter()
+        .map(|r| repo.join("results/real").join(r).join("frames.csv.gz"))
+        .collect();
+    if !committed.is_file() || csvs.iter().any(|c| !c.is_file()) {
+        crate::inspect::missing_data("results/real.md or results/real/*/frames.csv.gz (make real)");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let md = dir.path().join("real.md");
+    let out = pixtrack()
+        .args(["table", "--ycb-root", root.to_str().unwrap(), "--title", "Real YCB-Video clips", "--clips"])
+        .arg(&md)
+        .args(&csvs)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let table_lines = |p: &Path| -> Vec<String> {
+        std::fs::read_to_string(p)
+            .unwrap()
+            .lines()
+            .filter(|l| l.starts_with('|') || l.starts_with("Rows:") || l.starts_with("## "))
+            .map(String::from)
+            .collect()
+    };
+    let (want, got) = (table_lines(&committed), table_lines(&md));
+    assert!(want.len() > 20, "results/real.md has {} table lines", want.len());
+    for (w, g) in want.iter().zip(&got) {
+        assert_eq!(w, g, "results/real.md differs from its per-frame CSVs");
+    }
+    assert_eq!(want.len(), got.len());
+}
