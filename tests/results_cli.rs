@@ -348,7 +348,14 @@ fn the_real_report_is_recomputed_from_its_committed_per_frame_csvs() {
     let dir = tempfile::tempdir().unwrap();
     let md = dir.path().join("real.md");
     let out = pixtrack()
-        .args(["table", "--ycb-root", root.to_str().unwrap(), "--title", "Real YCB-Video clips", "--clips"])
+        .args([
+            "table",
+            "--ycb-root",
+            root.to_str().unwrap(),
+            "--title",
+            "Real YCB-Video clips",
+            "--clips",
+        ])
         .arg(&md)
         .args(&csvs)
         .output()

@@ -196,8 +196,9 @@ pub struct BaselineTracker {
 }
 
 impl BaselineTracker {
-    /// One frame through the worker: the new pose and the worker's compute time (ms).
-    pub fn estimate(&self, frame: &Frame) -> Result<(Pose, f64)> {
+    /// One frame through the worker: the new pose, the worker's compute time (ms), and, where the worker kept the
+    /// previous pose because it could not estimate this frame (its `info.status` is `hold`), its reason.
+    pub fn estimate(&self, frame: &Frame) -> Result<(Pose, f64, Option<String>)> {
         let k = &frame.intrinsics;
         let (kind, payload): (&str, Vec<u8>) = match self.baseline {
             Baseline::Icp => {
@@ -235,7 +236,16 @@ impl BaselineTracker {
         // re-orthonormalise (the worker's float64 rotation is orthonormal to ~1e-12; this keeps it exact)
         let r = Rotation3::from_matrix_eps(raw.rotation.matrix(), 1e-12, 20, Rotation3::identity());
         let pose = Pose::from_parts(raw.translation, r);
-        Ok((pose, reply.get("ms").and_then(Value::as_f64).unwrap_or(0.0)))
+        let info = reply.get("info");
+        let held = info.and_then(|i| i.get("status")).and_then(Value::as_str) == Some("hold");
+        let failure = held.then(|| {
+            let why = info
+                .and_then(|i| i.get("reason"))
+                .and_then(Value::as_str)
+                .unwrap_or("no reason given");
+            format!("{}: {why}", self.baseline.name())
+        });
+        Ok((pose, reply.get("ms").and_then(Value::as_f64).unwrap_or(0.0), failure))
     }
 }
 
@@ -248,13 +258,14 @@ impl TrackStep<Frame> for BaselineTracker {
     /// failure; the run continues with `--resume`).
     fn step(&mut self, frame: &Frame) -> Result<(Pose, StepInfo)> {
         let t0 = std::time::Instant::now();
-        let (pose, ms) = self.estimate(frame).map_err(|e| {
+        let (pose, ms, failure) = self.estimate(frame).map_err(|e| {
             HarnessError::Config(format!("{} baseline, frame {}: {e}", self.baseline.name(), frame.frame))
         })?;
         self.pose = pose;
         let info = StepInfo {
             ms_optimize: ms,
             ms_total: t0.elapsed().as_secs_f64() * 1000.0,
+            failure,
             ..Default::default()
         };
         Ok((self.pose, info))

@@ -45,9 +45,14 @@ pub fn clips_report(
         g.0.push(c.clone());
         g.1.extend(rows);
     }
+    let (data, protocol) = crate::preamble::title_parts(csvs)?;
+    let protocols = if groups.len() > 1 {
+        "one section per protocol".to_string()
+    } else {
+        protocol
+    };
     let mut md = format!(
-        "# {title} — {}\n\n{}\n\n",
-        crate::preamble::title_suffix(csvs)?,
+        "# {title} — {data}, {protocols}\n\n{}\n\n",
         crate::preamble::preamble(csvs, &all)?
     );
     for n in notes {

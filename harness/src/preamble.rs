@@ -64,6 +64,12 @@ pub fn preamble(csvs: &[PathBuf], records: &[FrameRecord]) -> crate::Result<Stri
 
 /// The short context for a title: "real frames" / "<variant> twin" / "mixed data", then the protocol.
 pub fn title_suffix(csvs: &[PathBuf]) -> crate::Result<String> {
+    let (data, protocol) = title_parts(csvs)?;
+    Ok(format!("{data}, {protocol}"))
+}
+
+/// [`title_suffix`]'s two parts: the data and the protocol.
+pub fn title_parts(csvs: &[PathBuf]) -> crate::Result<(String, String)> {
     let mut dirs: Vec<PathBuf> = csvs.iter().map(|i| crate::provenance::run_dir_of(i)).collect();
     dirs.sort();
     dirs.dedup();
@@ -88,10 +94,9 @@ pub fn title_suffix(csvs: &[PathBuf]) -> crate::Result<String> {
             mixed.to_string()
         }
     };
-    Ok(format!(
-        "{}, {}",
+    Ok((
         one(data, "mixed data"),
-        one(protocols.into_iter().map(String::from).collect(), "mixed protocols")
+        one(protocols.into_iter().map(String::from).collect(), "mixed protocols"),
     ))
 }
 

@@ -9,7 +9,8 @@ Per frame, from the previous estimate ``T_prev``:
 3. ``registration_icp`` with ``TransformationEstimationPointToPlane`` from ``T_prev``, coarse to fine over the
    correspondence distances ``max_dist_m``; the result maps object to camera directly.
 A frame without enough target points, or whose fit matches too few source points, keeps ``T_prev``
-(``info["status"] == "hold"``): ICP has no way to tell a good fit from a lost one beyond that.
+(``info["status"] == "hold"``, with ``info["reason"]``), and the harness scores that frame as failed with the
+reason: ICP has no way to tell a good fit from a lost one beyond that.
 """
 from __future__ import annotations
 

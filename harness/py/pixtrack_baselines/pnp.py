@@ -11,7 +11,8 @@ previous estimate ``T_prev``:
 3. ``cv2.solvePnPRansac`` (AP3P minimal solver, no initial guess: the classical method), then
    ``cv2.solvePnPRefineLM`` on the inliers, re-selected among all matches at the refined pose (``refine_rounds``).
 Too few matches or inliers, or a solution that jumps more than ``max_jump_m`` / ``max_jump_deg`` from ``T_prev``
-(a wrong consensus on repeated texture), keeps ``T_prev`` (``info["status"] == "hold"``).
+(a wrong consensus on repeated texture), keeps ``T_prev`` (``info["status"] == "hold"``, with ``info["reason"]``);
+the harness scores that frame as failed with the reason.
 """
 from __future__ import annotations
 
