@@ -185,6 +185,15 @@ NIGHTLY_OBJECTS ?= 006_mustard_bottle
 NIGHTLY_VIDEOS  ?= 0050
 NIGHTLY_FRAMES  ?= 1:200
 
+# The committed per-frame CSVs of the runs in $(1)/*/ -> $(2)/<run>.csv.gz, with the runs' common protocol, data and
+# code records beside them (from `pixtrack merge`, which refuses runs of different protocols or data).
+define frames_out
+mkdir -p $(2) && rm -f $(2)/*.csv.gz $(2)/protocol.json $(2)/data.json $(2)/code.json && \
+	for d in $(1)/*/; do gzip -9 -n -c $$d/frames.csv > $(2)/$$(basename $$d).csv.gz; done && \
+	tmp=$$(mktemp -d) && $(PIXTRACK) merge $(1)/*/ --out $$tmp/m > /dev/null && \
+	for f in protocol.json data.json code.json; do [ ! -f $$tmp/m/$$f ] || cp $$tmp/m/$$f $(2)/; done; rm -rf $$tmp
+endef
+
 # The paper tracks of every object in both modes: $(1) = folder of the runs, $(2) = --reloc (oracle | none).
 define paper_runs
 	@for o in $(PAPER_OBJECTS); do \
@@ -201,8 +210,7 @@ endef
 paper-table: build-release twin ## views -> NeRFs -> twins -> both modes -> results/paper_table.{md,csv,tex} (keeps runs made with the same configuration: eval --reuse)
 	$(call paper_runs,$(RUNS)/paper,oracle)
 	$(PIXTRACK) table $(RUNS)/paper/*/frames.csv --out results --method pixtrack
-	@mkdir -p results/paper_frames && rm -f results/paper_frames/*.csv results/paper_frames/*.csv.gz
-	@for d in $(RUNS)/paper/*/; do gzip -9 -n -c $$d/frames.csv > results/paper_frames/$$(basename $$d).csv.gz; done
+	@$(call frames_out,$(RUNS)/paper,results/paper_frames)
 	@echo "per-frame CSVs: results/paper_frames/*.csv.gz (pixtrack table reads them as they are)"
 	@$(MAKE) --no-print-directory overlays
 
@@ -329,7 +337,7 @@ real_present   = $(shell python3 -c 'import json,sys; d=json.load(open(sys.argv[
 real_clip_objects = $(shell python3 -c 'import json,sys; d=json.load(open(sys.argv[1]))["objects_per_video"]; \
   print(" ".join(sorted({o for v in sys.argv[2].split() for o in d.get(v, [])})))' \
   "$(REAL_ROOT)/poses/index.json" "$(REAL_VIDEOS)")
-REAL_NOTE ?= Command: \`make real\` (videos $(REAL_VIDEOS), frames $(REAL_FRAMES) of each, every method in both modes where it applies: icp needs depth, pnp is RGB). pixtrack = the NeRF template; pixtrack+mesh-template = the textured YCB mesh as the template; keyframes = the nearest static training view as the reference; icp = Open3D point-to-plane ICP on the depth; pnp = SIFT + PnP-RANSAC against the training views; hold = the previous estimate (the floor). The GT is the dataset's own (meta.mat).
+REAL_NOTE ?= Command: \`make real\` (videos $(REAL_VIDEOS), frames $(REAL_FRAMES) of each, every method in both modes where it applies: icp needs depth, pnp is RGB). pixtrack = the NeRF template; pixtrack+mesh-template = the textured YCB mesh as the template; keyframes = the nearest static training view as the reference; icp = Open3D point-to-plane ICP on the depth; pnp = SIFT + PnP-RANSAC against the training views; hold = the previous estimate (the floor). The GT is the dataset's own (meta.mat). Tabulated $(shell date -u +%Y-%m-%d) on $(shell nproc) CPU cores (load average $(shell cut -d' ' -f1-3 /proc/loadavg 2>/dev/null) then); the fps columns are the tracking runs' own on a shared machine, not the speed benchmark (make bench-track).
 
 .PHONY: real real-all real-runs real-overlays
 
@@ -391,8 +399,7 @@ baselines: build-release setup-venv ## pixtrack, keyframes, icp, pnp, hold on th
 	    --videos $(subst $(space),$(comma),$(call tracks_of,$(o))) --frames $(BASE_FRAMES) --mode $$mode \
 	    --python $(PY) --out $$out $(REUSE) > /dev/null || exit 1; \
 	done; done;)
-	@mkdir -p results/baselines_frames && rm -f results/baselines_frames/*.csv.gz
-	@for d in $(RUNS)/baselines/*/; do gzip -9 -n -c $$d/frames.csv > results/baselines_frames/$$(basename $$d).csv.gz; done
+	@$(call frames_out,$(RUNS)/baselines,results/baselines_frames)
 	$(PIXTRACK) table results/baselines_frames/*.csv.gz --method pixtrack --baselines results/baselines.md --note "$(BASE_NOTE)"
 # --- end baselines targets ---
 # --- basin targets ---

@@ -31,6 +31,8 @@ enum Command {
     Overlay(cmd::overlay::Args),
     /// Compare tonight's runs with results/baseline.json: dated report, history CSV, exit 1 on a regression.
     Nightly(cmd::nightly::Args),
+    /// Compute every metric column of a per-frame CSV again from its poses (new columns, or another camera source).
+    Rescore(cmd::rescore::Args),
     /// Refine one object's pose in one frame from a given or perturbed start; prints the pose and diagnostics.
     Refine(cmd::refine::Args),
     /// Basin of convergence: seeded perturbations of the GT on real and rendered frames -> results/basin.md.
@@ -72,6 +74,7 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Overlay(args) => cmd::overlay::run(args),
         Command::Nightly(args) => cmd::nightly::run(args),
         Command::Refine(args) => cmd::refine::run(args),
+        Command::Rescore(args) => cmd::rescore::run(args),
         Command::Basin(args) => cmd::basin::run(args),
         Command::BenchTrack(args) => cmd::bench::run(args),
     }

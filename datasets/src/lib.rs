@@ -26,6 +26,7 @@
 
 pub mod bop;
 pub mod boxes;
+pub mod cameras;
 pub mod error;
 pub mod gt_json;
 pub mod image_io;

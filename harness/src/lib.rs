@@ -29,6 +29,7 @@ pub mod protocol;
 pub mod provenance;
 pub mod records;
 pub mod regression;
+pub mod rescore;
 pub mod run;
 pub mod run_data;
 pub mod run_protocol;

@@ -33,16 +33,31 @@ pub fn rows_line(records: &[FrameRecord]) -> String {
         failed.len() - tracker,
         tracker
     );
-    let reasons: BTreeSet<&str> = failed
+    // the tracker's reasons, grouped by their wording with the numbers in them left out
+    let mut reasons: std::collections::BTreeMap<String, usize> = std::collections::BTreeMap::new();
+    for r in failed
         .iter()
-        .map(|r| r.reason.as_str())
-        .filter(|r| !r.is_empty() && *r != crate::protocol::REASON_THRESHOLDS)
-        .collect();
+        .filter(|r| !r.reason.is_empty() && r.reason != crate::protocol::REASON_THRESHOLDS)
+    {
+        let mut key = String::new();
+        for c in r.reason.chars() {
+            if c.is_ascii_digit() || c == '.' && key.ends_with('#') {
+                if !key.ends_with('#') {
+                    key.push('#');
+                }
+            } else {
+                key.push(c);
+            }
+        }
+        *reasons.entry(key).or_default() += 1;
+    }
     if !reasons.is_empty() {
-        let shown: Vec<&str> = reasons.iter().take(3).copied().collect();
-        line.push_str(&format!("; the tracker's reasons: {}", shown.join("; ")));
-        if reasons.len() > 3 {
-            line.push_str(&format!(" and {} more", reasons.len() - 3));
+        let mut by_count: Vec<(&String, &usize)> = reasons.iter().collect();
+        by_count.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
+        let shown: Vec<String> = by_count.iter().take(4).map(|(k, n)| format!("{k} ({n})")).collect();
+        line.push_str(&format!("; the tracker's reasons (# = a number): {}", shown.join("; ")));
+        if by_count.len() > 4 {
+            line.push_str(&format!(" and {} more", by_count.len() - 4));
         }
     }
     line.push('.');
@@ -146,7 +161,7 @@ mod tests {
             l.starts_with("Rows: 4 frames, 3 failed (1 beyond the failure thresholds, 2 the tracker could not refine)"),
             "{l}"
         );
-        assert!(l.contains("stride 4: 3 valid points"), "{l}");
+        assert!(l.contains("refine: no level ran (stride #: # valid points) (2)"), "{l}");
         assert_eq!(
             rows_line(&rows[..1]),
             "Rows: 1 frames, 0 failed (0 beyond the failure thresholds, 0 the tracker could not refine)."

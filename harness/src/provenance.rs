@@ -176,19 +176,18 @@ pub fn runs_line(csvs: &[PathBuf]) -> crate::Result<String> {
             None => unrecorded += 1,
         }
     }
-    let mut parts: Vec<String> = by_build
-        .iter()
-        .map(|(b, n)| format!("{b} ({n} run{})", if *n == 1 { "" } else { "s" }))
-        .collect();
+    let runs = |n: usize| format!("{n} run{}", if n == 1 { "" } else { "s" });
+    let tracked: Vec<String> = by_build.iter().map(|(b, n)| format!("{b} ({})", runs(*n))).collect();
+    let mut parts = Vec::new();
+    if !tracked.is_empty() {
+        parts.push(format!("runs tracked by {}", tracked.join(", ")));
+    }
     if unrecorded > 0 {
-        parts.push(format!(
-            "not recorded ({unrecorded} run{})",
-            if unrecorded == 1 { "" } else { "s" }
-        ));
+        parts.push(format!("the code of {} not recorded", runs(unrecorded)));
     }
     Ok(format!(
-        "Code: runs tracked by {}; tabulated by {}.",
-        parts.join(", "),
+        "Code: {}; tabulated by {}.",
+        parts.join("; "),
         Code::this_build().short()
     ))
 }
@@ -284,7 +283,7 @@ mod tests {
         let csvs = vec![dir.path().join("frames.csv"), other.path().join("frames.csv")];
         let line = runs_line(&csvs).unwrap();
         assert!(line.contains("aaaaaaa (1 run)"), "{line}");
-        assert!(line.contains("not recorded (1 run)"), "{line}");
+        assert!(line.contains("the code of 1 run not recorded"), "{line}");
         assert_eq!(runs_short(&csvs).unwrap(), "aaaaaaa;unknown");
 
         std::fs::write(dir.path().join(CODE_FILE), "{\"builds\": 3}").unwrap();

@@ -182,6 +182,29 @@ impl RecordWriter {
     }
 }
 
+/// Writes `rows` as a whole per-frame CSV at `path` (gzip-compressed when the name ends in `.gz`, reproducibly: no
+/// name or time in the gzip header), through a temporary file renamed into place, so a reader never sees half a file.
+pub fn write_records(path: &Path, rows: &[FrameRecord]) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
+    }
+    let tmp = path.with_extension("tmp");
+    {
+        let file = std::fs::File::create(&tmp).map_err(|e| io_err(&tmp, e))?;
+        let out: Box<dyn std::io::Write> = if path.extension().is_some_and(|e| e == "gz") {
+            Box::new(flate2::write::GzEncoder::new(file, flate2::Compression::best()))
+        } else {
+            Box::new(std::io::BufWriter::new(file))
+        };
+        let mut w = csv::Writer::from_writer(out);
+        for r in rows {
+            w.serialize(r).map_err(|e| io_err(&tmp, e))?;
+        }
+        w.flush().map_err(|e| io_err(&tmp, e))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| io_err(path, e))
+}
+
 /// Reads a per-frame CSV (gzip-compressed when the name ends in `.gz`, as the committed result CSVs are). A last
 /// line cut by a crash (unparsable) is dropped; a bad line elsewhere is an error naming the file and line.
 pub fn read_records(path: &Path) -> Result<Vec<FrameRecord>> {

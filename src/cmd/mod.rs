@@ -9,6 +9,7 @@ pub mod nerf;
 pub mod nightly;
 pub mod overlay;
 pub mod refine;
+pub mod rescore;
 pub mod reuse;
 pub mod table;
 pub mod tuning;
