@@ -363,3 +363,12 @@ basin-sensor: basin-inputs ## the twin check again with the twins' depth noise t
 	  --twin-variants noangle=$(BASIN_VARIANTS)/noangle,nonoise_drops=$(BASIN_VARIANTS)/nonoise_drops \
 	  --out results/basin_sensor.md --trials-csv $(RUNS)/basin_sensor/trials.csv
 # --- end basin targets ---
+# --- gpu targets ---
+# The GPU path (crate gpu/, wgpu compute shaders): each stage against the CPU's in the same run, on the adapter
+# `--device gpu` takes (Mesa's software Vulkan driver, lavapipe, where there is no GPU) and on a hardware GPU where
+# there is one. GPU_BENCH_ARGS go to the bench (e.g. --reps 30 --frames 100).
+GPU_BENCH_ARGS ?=
+.PHONY: bench-gpu
+bench-gpu: ## the GPU path stage by stage (reference render, features, tracked frames) against the CPU -> results/gpu.md
+	$(CARGO) run --release -p gpu --example bench_gpu -- --out results/gpu.md $(GPU_BENCH_ARGS)
+# --- end gpu targets ---

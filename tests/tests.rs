@@ -1,6 +1,7 @@
 //! End-to-end tests of the `pixtrack` binary (one integration test binary for the whole CLI).
 
 mod baselines_cli;
+mod device_cli;
 mod inspect;
 mod refine_real;
 mod results_cli;

@@ -10,6 +10,10 @@
 //! Reference: [`ReferenceSource::Render`] renders the template at the previous estimate (PixTrack);
 //! [`ReferenceSource::StaticKeyframe`] takes the nearest static training view instead ([`crate::keyframes`]; PixLoc
 //! used for tracking as-is, `--method keyframes`), aligning at points back-projected from the keyframes' depth.
+//!
+//! Device: with [`PixTrackConfig::device`] `gpu` the NeRF template's render and the gradient pyramids run on the
+//! [`Accelerator`] given to [`PixTrackMethod::with_accelerator`] (the `gpu` crate's); the mesh template, keyframes,
+//! raw-colour features and everything after the features stay on the CPU.
 
 use crate::error::{HarnessError, Result};
 use crate::keyframes::KeyframeRenderer;
@@ -27,6 +31,7 @@ use tracker::align::{
     refine, AlignConfig, BakedGridRenderer, CacheConfig, CachedRenderer, QueryFrame, ReferenceRenderer, ReferenceView,
     RefineError, RefineReport, RenderError,
 };
+use tracker::device::{Accelerator, Device};
 use tracker::features::{FeatureExtractor, GradientConfig, GradientExtractor, RgbExtractor};
 use tracker::lie::ChannelMap;
 use tracker::nerf::ObjectAsset;
@@ -159,6 +164,14 @@ pub struct PixTrackConfig {
     /// (the default): no other object is known.
     #[serde(default)]
     pub occluder_runs: Vec<PathBuf>,
+    /// Where the NeRF template's reference render and the gradient feature pyramids run: `cpu` (default) or `gpu`
+    /// (the accelerator given to [`PixTrackMethod::with_accelerator`]; `--device`, which resolves `auto`).
+    #[serde(default)]
+    pub device: Device,
+    /// The adapter that ran them with `device: gpu` (name, API, kind), as `--device` found it; a record, not a
+    /// setting (`None` on the CPU).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adapter: Option<String>,
 }
 
 /// Overrides of the gradient extractor's settings ([`GradientConfig`]); unset fields keep its defaults.
@@ -223,6 +236,8 @@ impl Default for PixTrackConfig {
             reference: ReferenceSource::Render,
             keyframes_subdir: default_keyframes_subdir(),
             occluder_runs: Vec::new(),
+            device: Device::Cpu,
+            adapter: None,
         }
     }
 }
@@ -239,6 +254,8 @@ pub struct PixTrackMethod {
     loaded: std::sync::Mutex<std::collections::BTreeMap<String, LoadedNerf>>,
     /// Occluder runs already loaded, per mode and list of runs.
     occluders: std::sync::Mutex<std::collections::BTreeMap<(Mode, Vec<PathBuf>), Arc<Occluders>>>,
+    /// The device of [`PixTrackConfig::device`] `gpu`.
+    accelerator: Option<Arc<dyn Accelerator>>,
 }
 
 /// An object's baked grid, its surface points (as trained) and its calibrated scale ([`NerfScale`]).
@@ -253,6 +270,26 @@ impl PixTrackMethod {
             cfg,
             loaded: Default::default(),
             occluders: Default::default(),
+            accelerator: None,
+        }
+    }
+
+    /// This method with `accel` running the stages of configurations whose `device` is `gpu`.
+    pub fn with_accelerator(mut self, accel: Option<Arc<dyn Accelerator>>) -> Self {
+        self.accelerator = accel;
+        self
+    }
+
+    /// The accelerator `cfg.device` asks for: `None` on the CPU, an error when `gpu` has none.
+    fn device_for(&self, cfg: &PixTrackConfig) -> Result<Option<&dyn Accelerator>> {
+        match (cfg.device, &self.accelerator) {
+            (Device::Cpu, _) => Ok(None),
+            (Device::Gpu, Some(a)) => Ok(Some(a.as_ref())),
+            (Device::Gpu, None) => Err(HarnessError::Config(
+                "device gpu: no GPU accelerator was opened for this method (pass --device gpu to the command, in a \
+                 build with the gpu feature)"
+                    .into(),
+            )),
         }
     }
 
@@ -431,6 +468,8 @@ pub enum TemplateRenderer {
     Mesh(MeshRenderer),
     /// The nearest static keyframe (no rendering).
     Keyframes(KeyframeRenderer),
+    /// A renderer on an [`Accelerator`] (the baked NeRF grid on the GPU).
+    Device(Box<dyn ReferenceRenderer>),
 }
 
 impl ReferenceRenderer for TemplateRenderer {
@@ -439,6 +478,7 @@ impl ReferenceRenderer for TemplateRenderer {
             TemplateRenderer::Nerf(r) => r.render(k, t_cam_obj),
             TemplateRenderer::Mesh(r) => r.render(k, t_cam_obj),
             TemplateRenderer::Keyframes(r) => r.render(k, t_cam_obj),
+            TemplateRenderer::Device(r) => r.render(k, t_cam_obj),
         }
     }
 }
@@ -492,15 +532,25 @@ impl PixTrackMethod {
     /// A tracker of `object` configured by `cfg` instead of the method's own settings (the assets loaded so far
     /// are reused): lets a benchmark compare settings without loading each NeRF again.
     pub fn tracker_with(&self, object: &str, mode: Mode, cfg: &PixTrackConfig) -> Result<PixTrack> {
+        // a device asked for and not there is said first, before any asset is read
+        self.device_for(cfg)?;
         if cfg.reference == ReferenceSource::StaticKeyframe {
             let dir = cfg.assets.join(object).join(&cfg.keyframes_subdir);
             let kf = KeyframeRenderer::load(&dir, 8)?;
             let diameter = self.frames.get(object)?.bop_diameter_mm / 1000.0;
             let points = kf.points(diameter * cfg.point_voxel_fraction, 2);
-            return Ok(PixTrack::new(TemplateRenderer::Keyframes(kf), points, cfg, mode));
+            let extractor = extractor_for(cfg, mode, self.device_for(cfg)?)?;
+            return Ok(PixTrack::with_extractor(
+                TemplateRenderer::Keyframes(kf),
+                points,
+                cfg,
+                mode,
+                extractor,
+            ));
         }
         let (inner, points) = self.template(object, cfg, mode)?;
-        let mut t = PixTrack::new(inner, points, cfg, mode);
+        let extractor = extractor_for(cfg, mode, self.device_for(cfg)?)?;
+        let mut t = PixTrack::with_extractor(inner, points, cfg, mode, extractor);
         if !cfg.occluder_runs.is_empty() {
             t.occluders = Some((self.occluders(cfg, mode)?, object.to_string()));
         }
@@ -521,10 +571,15 @@ impl PixTrackMethod {
             Template::Nerf => {
                 let (grid, points, scale) = self.nerf(object)?;
                 let scale = if cfg.nerf_scale.applies(mode) { scale } else { 1.0 };
-                (
-                    TemplateRenderer::Nerf(BakedGridRenderer::new(grid, &points, 8).with_scale(scale)),
-                    points,
-                )
+                let cpu = BakedGridRenderer::new(grid, &points, 8).with_scale(scale);
+                let renderer = match self.device_for(cfg)? {
+                    Some(d) => TemplateRenderer::Device(
+                        d.baked_renderer(&cpu)
+                            .map_err(|e| HarnessError::Config(format!("device gpu, {object}: {e}")))?,
+                    ),
+                    None => TemplateRenderer::Nerf(cpu),
+                };
+                (renderer, points)
             }
             Template::Mesh => {
                 let mesh = load_mesh_y(&self.models_dir, object, &self.frames)?;
@@ -564,13 +619,23 @@ pub(crate) fn mesh_renderer(
 
 impl PixTrack {
     /// A tracker rendering `template`, aligning at `points` (object frame), configured by `cfg` for `mode`.
+    /// Its stages run on the CPU, whatever `cfg.device` says ([`PixTrackMethod::tracker_with`] puts them on the
+    /// device).
     pub fn new(template: TemplateRenderer, points: Vec<Point3<f64>>, cfg: &PixTrackConfig, mode: Mode) -> Self {
+        let extractor = extractor_for(cfg, mode, None).expect("the CPU extractors cannot fail");
+        Self::with_extractor(template, points, cfg, mode, extractor)
+    }
+
+    /// [`PixTrack::new`] with `extractor` as its feature extractor.
+    pub fn with_extractor(
+        template: TemplateRenderer,
+        points: Vec<Point3<f64>>,
+        cfg: &PixTrackConfig,
+        mode: Mode,
+        extractor: Box<dyn FeatureExtractor>,
+    ) -> Self {
         let renderer_kind = matches!(template, TemplateRenderer::Keyframes(_));
         let strides = cfg.strides_for(mode).to_vec();
-        let extractor: Box<dyn FeatureExtractor> = match cfg.features {
-            Features::Gradient => Box::new(GradientExtractor::new(cfg.gradient.config(strides.clone()))),
-            Features::Rgb => Box::new(RgbExtractor::new(strides.clone())),
-        };
         let (renderer, cached): (Arc<dyn ReferenceRenderer>, _) = match &cfg.cache {
             Some(c) => {
                 let cr = Arc::new(CachedRenderer::new(template, c.for_depth(mode == Mode::Rgbd)));
@@ -601,6 +666,22 @@ impl PixTrack {
             occluders: None,
         }
     }
+}
+
+/// The feature extractor of `cfg` in `mode`: the gradient descriptor on `device` when given, else on the CPU.
+fn extractor_for(
+    cfg: &PixTrackConfig,
+    mode: Mode,
+    device: Option<&dyn Accelerator>,
+) -> Result<Box<dyn FeatureExtractor>> {
+    let strides = cfg.strides_for(mode).to_vec();
+    Ok(match (cfg.features, device) {
+        (Features::Gradient, Some(d)) => d
+            .gradient_extractor(&cfg.gradient.config(strides))
+            .map_err(|e| HarnessError::Config(format!("device gpu: {e}")))?,
+        (Features::Gradient, None) => Box::new(GradientExtractor::new(cfg.gradient.config(strides))),
+        (Features::Rgb, _) => Box::new(RgbExtractor::new(strides)),
+    })
 }
 
 impl PixTrack {
@@ -778,6 +859,38 @@ mod tests {
         Ablation::NoShading.apply(&mut cfg);
         assert!(cfg.align.shading.is_none());
         assert!(Ablation::parse("no-such-ablation").is_none());
+    }
+
+    #[test]
+    fn the_device_is_recorded_and_configs_without_it_read_as_the_cpu() {
+        let cpu = serde_json::to_value(PixTrackConfig::default()).unwrap();
+        assert_eq!(cpu["device"], "cpu");
+        assert!(cpu.get("adapter").is_none(), "no adapter line on the CPU");
+        let mut old = cpu.clone();
+        old.as_object_mut().unwrap().remove("device");
+        let back: PixTrackConfig = serde_json::from_value(old).unwrap();
+        assert_eq!(back.device, Device::Cpu);
+        let gpu = PixTrackConfig {
+            device: Device::Gpu,
+            adapter: Some("llvmpipe (Vulkan, software (CPU))".into()),
+            ..Default::default()
+        };
+        let v = serde_json::to_value(&gpu).unwrap();
+        assert_eq!(
+            (v["device"].as_str(), v["adapter"].as_str()),
+            (Some("gpu"), gpu.adapter.as_deref())
+        );
+        // a gpu configuration without an accelerator is refused with a message, not run on the CPU
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("model_frames.json"), "{}").unwrap();
+        let frames = ModelFrames::load(&dir.path().join("model_frames.json")).unwrap();
+        let m = PixTrackMethod::new(dir.path().to_path_buf(), frames, gpu);
+        let err = m
+            .tracker("006_mustard_bottle", Mode::Rgbd)
+            .err()
+            .expect("refused")
+            .to_string();
+        assert!(err.contains("device gpu"), "{err}");
     }
 
     #[test]

@@ -191,6 +191,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ..Default::default()
     };
     args.tuning.apply(&mut base)?;
+    let opened = args.tuning.open_device(&mut base)?;
     let method = |t: Template| {
         PixTrackMethod::new(
             root.models_dir(),
@@ -200,6 +201,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 ..base.clone()
             },
         )
+        .with_accelerator(opened.accel.clone())
     };
     let started = std::time::Instant::now();
     let mut real_results: Vec<CaseResult> = Vec::new();

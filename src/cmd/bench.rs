@@ -94,6 +94,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ..Default::default()
     };
     args.tuning.apply(&mut base)?;
+    let opened = args.tuning.open_device(&mut base)?;
     if let Some(j) = &args.cache_config {
         base.cache = Some(serde_json::from_str(j).with_context(|| format!("--cache-config {j}"))?);
     }
@@ -109,7 +110,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             _ => bail!("--cache {c}: on or off"),
         }
     }
-    let method = harness::pixtrack::PixTrackMethod::new(root.models_dir(), frames, base);
+    let method = harness::pixtrack::PixTrackMethod::new(root.models_dir(), frames, base).with_accelerator(opened.accel);
     let cfg = harness::bench::BenchConfig {
         dataset: args.dataset.clone(),
         tracks,

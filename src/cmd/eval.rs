@@ -101,6 +101,9 @@ pub struct Args {
     /// YCB root (models, poses/index.json). Default: $YCB_ROOT, else ../shared/ycb.
     #[arg(long)]
     pub ycb_root: Option<PathBuf>,
+    /// `--device` (the pixtrack method).
+    #[command(flatten)]
+    pub device: super::device::DeviceArgs,
 }
 
 /// `--mode`.
@@ -164,8 +167,8 @@ fn parse_range(s: &str) -> anyhow::Result<(u32, u32)> {
 enum Planned {
     /// `hold`.
     Hold,
-    /// `pixtrack` or `keyframes`.
-    Pixtrack(harness::pixtrack::PixTrackConfig),
+    /// `pixtrack` or `keyframes`, and the device `--device` opened.
+    Pixtrack(harness::pixtrack::PixTrackConfig, super::device::Opened),
     /// `icp` or `pnp`.
     Baseline(harness::baselines::BaselineConfig),
 }
@@ -174,7 +177,12 @@ impl Planned {
     fn of(args: &Args) -> anyhow::Result<Self> {
         Ok(match args.method.as_str() {
             "hold" => Planned::Hold,
-            "pixtrack" | "keyframes" => Planned::Pixtrack(pixtrack_config(args)?),
+            "pixtrack" | "keyframes" => {
+                let mut cfg = pixtrack_config(args)?;
+                let opened = args.device.open()?;
+                opened.record(&mut cfg);
+                Planned::Pixtrack(cfg, opened)
+            }
             "icp" | "pnp" => Planned::Baseline(baseline_config(args)?),
             other => bail!("unknown --method {other} (available: hold, pixtrack, keyframes, icp, pnp)"),
         })
@@ -302,8 +310,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         resume: args.resume,
     };
     let frames = root.model_frames().ok();
+    if args.method != "pixtrack" && args.method != "keyframes" && args.device.device != super::device::DeviceArg::Cpu {
+        bail!(
+            "--device is a setting of the pixtrack method, not of --method {}",
+            args.method
+        );
+    }
     let planned = Planned::of(&args)?;
-    if let Planned::Pixtrack(p) = &planned {
+    if let Planned::Pixtrack(p, _) = &planned {
         check_occluders(&p.occluder_runs, &cfg.protocol)?;
         // Rows tracked with other objects' estimates say so, like an ablation's.
         if !p.occluder_runs.is_empty() {
@@ -317,7 +331,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if args.reuse {
         let (method, key) = match &planned {
-            Planned::Pixtrack(p) => (Some(serde_json::to_value(p)?), None),
+            Planned::Pixtrack(p, _) => (Some(serde_json::to_value(p)?), None),
             Planned::Baseline(b) => (Some(serde_json::to_value(b)?), Some("baseline")),
             Planned::Hold => (None, None),
         };
@@ -382,12 +396,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             },
             &progress,
         )?,
-        Planned::Pixtrack(method_cfg) => {
+        Planned::Pixtrack(method_cfg, opened) => {
             let frames = frames
                 .clone()
                 .context("the pixtrack method needs models/model_frames.json in the YCB root")?;
             std::fs::write(args.out.join("method.json"), serde_json::to_string_pretty(&method_cfg)?)?;
-            let method = harness::pixtrack::PixTrackMethod::new(root.models_dir(), frames, method_cfg);
+            let method = harness::pixtrack::PixTrackMethod::new(root.models_dir(), frames, method_cfg)
+                .with_accelerator(opened.accel);
             run_eval(&cfg, &method, &progress)?
         }
         Planned::Baseline(bcfg) => {

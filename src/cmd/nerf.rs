@@ -115,6 +115,9 @@ struct EvalArgs {
     /// Evaluate at most this many views (evenly spaced), 0 = all.
     #[arg(long, default_value_t = 0)]
     max_views: usize,
+    /// `--device` of the baked grid's renders (the hash grid renders on the CPU).
+    #[command(flatten)]
+    device: super::device::DeviceArgs,
 }
 
 #[derive(clap::Args)]
@@ -148,6 +151,9 @@ struct BenchArgs {
     /// Skip the synthetic-box training benchmark (only time the asset's renders).
     #[arg(long)]
     no_train: bool,
+    /// `--device` of the timed baked renders.
+    #[command(flatten)]
+    device: super::device::DeviceArgs,
 }
 
 /// Runs `pixtrack nerf`.
@@ -393,6 +399,14 @@ impl Scores {
         let t = Instant::now();
         let r = render(rad, &v.k, &v.t_cam_obj, crop, march);
         self.ms.push(1000.0 * t.elapsed().as_secs_f64());
+        self.score(&r, v, crop);
+    }
+    /// Scores a render of `crop` of view `v` made in `ms` milliseconds.
+    fn add_render(&mut self, r: &tracker::nerf::Render, ms: f64, v: &TrainView, crop: Rect) {
+        self.ms.push(ms);
+        self.score(r, v, crop);
+    }
+    fn score(&mut self, r: &tracker::nerf::Render, v: &TrainView, crop: Rect) {
         let w = v.width();
         let at = |i: usize| (crop.y as usize + i / crop.width as usize) * w + crop.x as usize + i % crop.width as usize;
         let truth: Vec<[f32; 3]> = (0..crop.area())
@@ -469,12 +483,16 @@ fn eval(a: EvalArgs) -> Result<()> {
         );
     }
     let views = load_views(&set, &spaced(set.len(), a.max_views))?;
+    let opened = a.device.open()?;
+    let grid = super::device::DeviceGrid::new(&opened, &asset.baked)?;
     let (mut hash, mut baked) = (Scores::default(), Scores::default());
     let bar = ProgressBar::new(views.len() as u64);
     for v in &views {
         let Some(crop) = v.mask_rect(8) else { continue };
         hash.add(&asset.model, &asset.model.march, v, crop);
-        baked.add(&asset.baked, &asset.baked.march, v, crop);
+        let t = Instant::now();
+        let r = grid.render(&asset.baked, &v.k, &v.t_cam_obj, crop)?;
+        baked.add_render(&r, 1000.0 * t.elapsed().as_secs_f64(), v, crop);
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -488,6 +506,7 @@ fn eval(a: EvalArgs) -> Result<()> {
     ev["asset_load_s"] = serde_json::json!(load_s);
     ev["hash_grid"] = hash.json();
     ev["baked"] = baked.json();
+    ev["baked_device"] = serde_json::json!(opened.adapter().unwrap_or_else(|| "cpu".into()));
     asset.manifest.eval = ev.clone();
     asset.save_manifest(&a.asset)?;
     println!("{}", serde_json::to_string_pretty(&ev)?);
@@ -625,7 +644,12 @@ fn cpu_seconds() -> f64 {
 
 /// Median wall time (ms) of baked renders of each view's mask box (clipped to ≤ 256×256 around its centre), and
 /// the mean CPU time per render (ms, all threads together).
-fn time_baked(grid: &BakedGrid, views: &[TrainView], reps: usize) -> (f64, u32) {
+fn time_baked(
+    grid: &BakedGrid,
+    device: &super::device::DeviceGrid,
+    views: &[TrainView],
+    reps: usize,
+) -> Result<(f64, u32)> {
     let mut times = Vec::new();
     let cpu0 = cpu_seconds();
     let mut max_side = 0;
@@ -642,7 +666,7 @@ fn time_baked(grid: &BakedGrid, views: &[TrainView], reps: usize) -> (f64, u32) 
         max_side = max_side.max(crop.width.max(crop.height));
         for _ in 0..reps.max(1) {
             let t = Instant::now();
-            std::hint::black_box(grid.render(&v.k, &v.t_cam_obj, crop));
+            std::hint::black_box(device.render(grid, &v.k, &v.t_cam_obj, crop)?);
             times.push(1000.0 * t.elapsed().as_secs_f64());
         }
     }
@@ -651,13 +675,18 @@ fn time_baked(grid: &BakedGrid, views: &[TrainView], reps: usize) -> (f64, u32) 
         "  ({} renders, mean CPU time {cpu_ms:.1} ms per render over all threads)",
         times.len()
     );
-    (median(times), max_side)
+    Ok((median(times), max_side))
 }
 
 fn bench(a: BenchArgs) -> Result<()> {
     use tracker::nerf::synthetic;
     let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     println!("nerf bench: {threads} cores available");
+    let opened = a.device.open()?;
+    println!(
+        "baked renders on: {}",
+        opened.adapter().unwrap_or_else(|| "the CPU".into())
+    );
     // 1. Training time to a quality target on the synthetic box (128×128 views), median over reps.
     let train_views = synthetic::views(48, 128, 0.35, 0.0);
     let test_views = synthetic::views(8, 128, 0.35, 0.37);
@@ -716,7 +745,8 @@ fn bench(a: BenchArgs) -> Result<()> {
         times.push(report.seconds);
         psnrs.push(psnr);
         if rep == 0 {
-            let (ms, side) = time_baked(&baked, &test_views, 5);
+            let device = super::device::DeviceGrid::new(&opened, &baked)?;
+            let (ms, side) = time_baked(&baked, &device, &test_views, 5)?;
             println!("  box baked render: median {ms:.2} ms per crop (crops up to {side} px)");
         }
     }
@@ -753,7 +783,8 @@ fn bench(a: BenchArgs) -> Result<()> {
             }
             None => bail!("--asset needs --views (a views folder with poses to render at)"),
         };
-        let (ms, side) = time_baked(&asset.baked, &views, a.reps);
+        let device = super::device::DeviceGrid::new(&opened, &asset.baked)?;
+        let (ms, side) = time_baked(&asset.baked, &device, &views, a.reps)?;
         println!(
             "{}: baked render median {ms:.2} ms per crop (crops up to {side} px), training took {:.1} s for {} steps",
             asset.manifest.object, asset.manifest.train_report.seconds, asset.manifest.train_report.steps

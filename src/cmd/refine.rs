@@ -132,7 +132,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ..Default::default()
     };
     args.tuning.apply(&mut cfg)?;
-    let method = PixTrackMethod::new(root.models_dir(), frames, cfg);
+    let opened = args.tuning.open_device(&mut cfg)?;
+    let method = PixTrackMethod::new(root.models_dir(), frames, cfg).with_accelerator(opened.accel);
     let tracker = method.tracker(&args.object, mode)?;
     let (points, diameter) = method.model(&args.object)?;
     let query = tracker.query(&frame);

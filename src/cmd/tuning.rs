@@ -23,6 +23,9 @@ pub struct TuningArgs {
     /// `{"gradient": {"sigma_pre": 1.5}}` (fields of harness::pixtrack::PixTrackConfig; unknown fields refused).
     #[arg(long)]
     pub method_json: Option<String>,
+    /// `--device`.
+    #[command(flatten)]
+    pub device: super::device::DeviceArgs,
 }
 
 impl TuningArgs {
@@ -46,6 +49,12 @@ impl TuningArgs {
             *cfg = merged_config(cfg, j).with_context(|| format!("--method-json {j}"))?;
         }
         Ok(())
+    }
+    /// Opens `--device` and records it in `cfg` (after [`TuningArgs::apply`]: it overrides --method-json's).
+    pub fn open_device(&self, cfg: &mut harness::pixtrack::PixTrackConfig) -> anyhow::Result<super::device::Opened> {
+        let opened = self.device.open()?;
+        opened.record(cfg);
+        Ok(opened)
     }
     /// The alignment configuration: the defaults with `--align` applied.
     pub fn align(&self) -> anyhow::Result<tracker::align::AlignConfig> {
@@ -104,6 +113,9 @@ mod tests {
             strides: strides.map(Into::into),
             align: None,
             method_json: None,
+            device: super::super::device::DeviceArgs {
+                device: super::super::device::DeviceArg::Cpu,
+            },
         }
     }
 

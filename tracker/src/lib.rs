@@ -9,6 +9,7 @@
 #![deny(missing_docs)]
 
 pub mod align;
+pub mod device;
 pub mod features;
 pub mod lie;
 pub mod nerf;

@@ -116,10 +116,10 @@ impl QueryFrame {
         let mut levels = Vec::new();
         let mut origins = Vec::new();
         for (&stride, &roi) in extractor.strides().iter().zip(rois) {
-            let ([x0, y0], crop) = self.crop_rgb(roi);
-            if let Some(level) = extractor.extract_level(&crop, stride) {
+            let region = self.clamped(roi);
+            if let Some(level) = extractor.extract_level_in(&self.rgb, region, stride) {
                 levels.push(level);
-                origins.push([x0, y0]);
+                origins.push([region[0] as u32, region[1] as u32]);
             }
         }
         QueryFrame {
@@ -136,18 +136,21 @@ impl QueryFrame {
 
     /// The colour of the region `[x0, y0, width, height]` clamped to the image (at least 2 × 2), with its origin.
     fn crop_rgb(&self, roi: [u32; 4]) -> ([u32; 2], ChannelMap) {
+        let region = self.clamped(roi);
+        (
+            [region[0] as u32, region[1] as u32],
+            crate::features::ops::crop(&self.rgb, region),
+        )
+    }
+
+    /// The region `[x0, y0, width, height]` clamped to the image (at least 2 × 2).
+    fn clamped(&self, roi: [u32; 4]) -> [usize; 4] {
         let [x0, y0, w, h] = roi;
         let x0 = x0.min(self.rgb.width.saturating_sub(2) as u32) as usize;
         let y0 = y0.min(self.rgb.height.saturating_sub(2) as u32) as usize;
         let w = (w as usize).min(self.rgb.width - x0).max(2);
         let h = (h as usize).min(self.rgb.height - y0).max(2);
-        let c = self.rgb.channels;
-        let mut crop = ChannelMap::zeros(w, h, c);
-        for y in 0..h {
-            let src = ((y0 + y) * self.rgb.width + x0) * c;
-            crop.data[y * w * c..(y + 1) * w * c].copy_from_slice(&self.rgb.data[src..src + w * c]);
-        }
-        ([x0 as u32, y0 as u32], crop)
+        [x0, y0, w, h]
     }
 
     /// The camera of pyramid level `level` (its stride, its region's origin): what its feature map is sampled with.

@@ -20,6 +20,8 @@ pub mod rgb;
 pub use gradient::{GradientConfig, GradientExtractor};
 pub use rgb::RgbExtractor;
 
+use std::sync::Arc;
+
 use crate::lie::ChannelMap;
 
 /// One level of a feature pyramid.
@@ -52,6 +54,13 @@ pub trait FeatureExtractor: Send + Sync {
     /// extracts the whole pyramid and keeps the level.
     fn extract_level(&self, rgb: &ChannelMap, stride: u32) -> Option<FeatureLevel> {
         self.extract(rgb).levels.into_iter().find(|l| l.stride == stride)
+    }
+    /// The level of stride `stride` of the region `[x0, y0, width, height]` of `image` (inside it), equal to
+    /// [`FeatureExtractor::extract_level`] of the region's copy ([`ops::crop`]), which the default makes. An
+    /// extractor on a device overrides it to keep `image` there: a frame whose levels cover different regions is then
+    /// uploaded once.
+    fn extract_level_in(&self, image: &Arc<ChannelMap>, region: [usize; 4], stride: u32) -> Option<FeatureLevel> {
+        self.extract_level(&ops::crop(image, region), stride)
     }
 }
 

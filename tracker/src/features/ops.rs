@@ -46,6 +46,18 @@ fn downsample_rows(map: &ChannelMap, s: usize, c: usize, out: &mut ChannelMap) {
     }
 }
 
+/// The region `[x0, y0, width, height]` of `map` (inside it) as a map of its own.
+pub fn crop(map: &ChannelMap, region: [usize; 4]) -> ChannelMap {
+    let [x0, y0, w, h] = region;
+    let c = map.channels;
+    let mut out = ChannelMap::zeros(w, h, c);
+    for y in 0..h {
+        let src = ((y0 + y) * map.width + x0) * c;
+        out.data[y * w * c..(y + 1) * w * c].copy_from_slice(&map.data[src..src + w * c]);
+    }
+    out
+}
+
 /// Channel `ch` of a map as a plane.
 pub fn channel(map: &ChannelMap, ch: usize) -> Vec<f32> {
     map.data.chunks_exact(map.channels).map(|px| px[ch]).collect()
