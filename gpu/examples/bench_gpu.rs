@@ -63,7 +63,7 @@ fn poses() -> Vec<Pose> {
                 let t = i as f64;
                 Pose::from_parts(
                     nalgebra::Translation3::new(0.01 * t, -0.01, z),
-                    nalgebra::Rotation3::from_euler_angles(0.3 + 0.2 * t, 0.6 - 0.3 * t, 0.1 * t).into(),
+                    nalgebra::Rotation3::from_euler_angles(0.3 + 0.2 * t, 0.6 - 0.3 * t, 0.1 * t),
                 )
             })
         })
@@ -94,7 +94,7 @@ struct Row {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut out = std::path::PathBuf::from("results/gpu.md");
-    let (mut reps, mut frames) = (15usize, 60u32);
+    let (mut reps, mut frames) = (5usize, 40u32);
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
@@ -304,6 +304,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             md.push_str(" not measured: no hardware GPU on this machine |");
         }
         md.push('\n');
+    }
+    if any.context().info.device_type == wgpu::DeviceType::Cpu {
+        md.push_str(&format!(
+            "\n{} is a software adapter: it compiles the shaders with LLVM and runs them on the same {threads} CPU cores \
+             as the CPU path, with bounds-checked buffer reads, so it is slower than the CPU's own code (which is \
+             vectorised by hand, e.g. the AVX2 blur). Its rows show that the GPU path runs and what it costs there, \
+             not what a GPU gives; its answers are the CPU's to the bit there (`cargo test -p gpu`).\n",
+            names[0]
+        ));
     }
     print!("{md}");
     if let Some(dir) = out.parent() {

@@ -115,7 +115,8 @@ impl GpuContext {
         let instance = wgpu::Instance::new(desc);
         let adapters = pollster::block_on(instance.enumerate_adapters(backends));
         let tried = if adapters.is_empty() {
-            format!("no adapter on backends {backends:?}")
+            let names: Vec<&str> = backends.iter_names().map(|(n, _)| n).collect();
+            format!("none on {}", names.join(", "))
         } else {
             adapters
                 .iter()
@@ -162,7 +163,7 @@ impl GpuContext {
                 v.push(format!("device lost ({reason:?}): {message}"));
             }
         });
-        tracing::info!("GPU adapter: {}", adapter_line(&info));
+        tracing::debug!("GPU adapter: {}", adapter_line(&info));
         Ok(Arc::new(GpuContext {
             device,
             queue,

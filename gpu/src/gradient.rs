@@ -49,6 +49,9 @@ struct Params {
     eps2: f32,
 }
 
+/// A dispatch: pipeline, uniform block, `(binding, buffer)`s besides the uniform, workgroups along y (planes).
+type Dispatch<'a> = dyn FnMut(&wgpu::ComputePipeline, Params, &[(u32, &wgpu::Buffer)], u32) + 'a;
+
 /// The five stages' pipelines.
 struct Pipelines {
     planes: wgpu::ComputePipeline,
@@ -222,11 +225,7 @@ impl GpuGradientExtractor {
             pass.dispatch_workgroups(groups, planes_y, 1);
         };
         run(&self.pipes.planes, base, &[(1, src.buffer), (2, &planes)], 1);
-        let blur = |run: &mut dyn FnMut(&wgpu::ComputePipeline, Params, &[(u32, &wgpu::Buffer)], u32),
-                    k: &Kernel,
-                    from: &wgpu::Buffer,
-                    to: &wgpu::Buffer,
-                    square: bool| {
+        let blur = |run: &mut Dispatch, k: &Kernel, from: &wgpu::Buffer, to: &wgpu::Buffer, square: bool| {
             let p = Params {
                 radius: k.radius,
                 square: square as u32,

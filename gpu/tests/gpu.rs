@@ -55,7 +55,7 @@ fn poses() -> Vec<Pose> {
     let at = |r: Vector3<f64>, t: [f64; 3]| {
         Pose::from_parts(
             Translation3::new(t[0], t[1], t[2]),
-            Rotation3::from_scaled_axis(r).into(),
+            Rotation3::from_scaled_axis(r),
         )
     };
     vec![

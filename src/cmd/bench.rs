@@ -95,6 +95,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     args.tuning.apply(&mut base)?;
     let opened = args.tuning.open_device(&mut base)?;
+    let note = format!(
+        "{}{}Reference render and feature pyramids on: {}.",
+        args.note,
+        if args.note.is_empty() { "" } else { " " },
+        opened.adapter().unwrap_or_else(|| "the CPU".into())
+    );
     if let Some(j) = &args.cache_config {
         base.cache = Some(serde_json::from_str(j).with_context(|| format!("--cache-config {j}"))?);
     }
@@ -121,7 +127,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let rows = harness::bench::bench_track(&cfg, &method, &settings, &mut |r| {
         println!("{}", harness::bench::row_line(r))
     })?;
-    let md = harness::bench::report_md(&rows, &args.note);
+    let md = harness::bench::report_md(&rows, &note);
     if let Some(p) = &args.report {
         std::fs::write(p, &md).with_context(|| format!("{}", p.display()))?;
         eprintln!("wrote {}", p.display());

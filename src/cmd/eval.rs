@@ -168,7 +168,7 @@ enum Planned {
     /// `hold`.
     Hold,
     /// `pixtrack` or `keyframes`, and the device `--device` opened.
-    Pixtrack(harness::pixtrack::PixTrackConfig, super::device::Opened),
+    Pixtrack(Box<harness::pixtrack::PixTrackConfig>, super::device::Opened),
     /// `icp` or `pnp`.
     Baseline(harness::baselines::BaselineConfig),
 }
@@ -181,7 +181,7 @@ impl Planned {
                 let mut cfg = pixtrack_config(args)?;
                 let opened = args.device.open()?;
                 opened.record(&mut cfg);
-                Planned::Pixtrack(cfg, opened)
+                Planned::Pixtrack(Box::new(cfg), opened)
             }
             "icp" | "pnp" => Planned::Baseline(baseline_config(args)?),
             other => bail!("unknown --method {other} (available: hold, pixtrack, keyframes, icp, pnp)"),
@@ -401,7 +401,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .clone()
                 .context("the pixtrack method needs models/model_frames.json in the YCB root")?;
             std::fs::write(args.out.join("method.json"), serde_json::to_string_pretty(&method_cfg)?)?;
-            let method = harness::pixtrack::PixTrackMethod::new(root.models_dir(), frames, method_cfg)
+            let method = harness::pixtrack::PixTrackMethod::new(root.models_dir(), frames, *method_cfg)
                 .with_accelerator(opened.accel);
             run_eval(&cfg, &method, &progress)?
         }
