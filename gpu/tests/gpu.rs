@@ -53,10 +53,7 @@ fn cameras() -> [Intrinsics; 2] {
 /// Poses of the box: seen from several directions, near and far, one half out of the image.
 fn poses() -> Vec<Pose> {
     let at = |r: Vector3<f64>, t: [f64; 3]| {
-        Pose::from_parts(
-            Translation3::new(t[0], t[1], t[2]),
-            Rotation3::from_scaled_axis(r),
-        )
+        Pose::from_parts(Translation3::new(t[0], t[1], t[2]), Rotation3::from_scaled_axis(r))
     };
     vec![
         at(Vector3::new(0.0, 0.0, 0.0), [0.0, 0.0, 0.45]),
@@ -285,8 +282,9 @@ fn a_100_frame_track_matches_the_cpu_run() {
     let grid: &'static BakedGrid = Box::leak(Box::new(box_grid(32, 8)));
     let points = box_points(0.004);
     let cfg = PixTrackConfig::default();
-    // RGB-D over 100 frames; RGB (with its shading transfer) over 30, for time
-    for (mode, frames) in [(Mode::Rgbd, 100), (Mode::Rgb, 30)] {
+    // RGB-D over 100 frames; RGB (its shading transfer on the device's renders) over 10, for time: lavapipe's
+    // pyramids are slow
+    for (mode, frames) in [(Mode::Rgbd, 100), (Mode::Rgb, 10)] {
         let strides = cfg.strides_for(mode).to_vec();
         let gcfg = cfg.gradient.config(strides);
         let cpu_r = || BakedGridRenderer::new(grid, &points, 8);

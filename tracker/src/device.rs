@@ -44,7 +44,8 @@ pub struct DeviceError(pub String);
 
 /// A device running the baked grid's reference render and the gradient pyramid (see the module contract).
 pub trait Accelerator: Send + Sync {
-    /// The adapter in one line, for records (name, API, kind), e.g. `llvmpipe (LLVM 15.0.6, 256 bits), Vulkan, cpu`.
+    /// The adapter in one line, for records (name, API, kind), e.g. `llvmpipe (LLVM 15.0.6, 256 bits) (Vulkan,
+    /// software (CPU), driver Mesa 22.3.6 (LLVM 15.0.6))`.
     fn adapter(&self) -> String;
     /// A renderer drawing what `cpu` draws (same grid, crop bounds, margin and scale).
     fn baked_renderer(&self, cpu: &BakedGridRenderer<'static>) -> Result<Box<dyn ReferenceRenderer>, DeviceError>;
