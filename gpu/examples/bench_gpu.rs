@@ -240,7 +240,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     f
                 })
                 .collect();
-            let per: Vec<f64> = fs.iter().map(|f| t.step(f).1.ms_total).collect();
+            let per: Vec<f64> = fs.iter().map(|f| t.step(f).unwrap().1.ms_total).collect();
             median(per)
         };
         let cpu_ms = run(

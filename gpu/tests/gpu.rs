@@ -271,7 +271,7 @@ fn track(template: TemplateRenderer, extractor: Box<dyn FeatureExtractor>, mode:
             if mode == Mode::Rgb {
                 f.depth = None;
             }
-            t.step(&f).0
+            t.step(&f).unwrap().0
         })
         .collect()
 }
