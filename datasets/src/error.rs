@@ -72,13 +72,29 @@ impl DatasetError {
     }
 }
 
-/// Reads a whole file, mapping the error to [`DatasetError::Io`].
+/// An error unless `path` is missing or a regular file: opening a FIFO blocks until a writer appears, and a device
+/// or socket is no data file. (A missing file is left to the read, which names it.)
+pub fn require_regular(path: &Path) -> Result<()> {
+    match std::fs::metadata(path) {
+        Ok(m) if m.is_dir() => Err(DatasetError::invalid(path, "file", "is a folder, not a file")),
+        Ok(m) if !m.is_file() => Err(DatasetError::invalid(
+            path,
+            "file",
+            "not a regular file (a FIFO, socket or device): reading it could block",
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// Reads a whole regular file, mapping the error to [`DatasetError::Io`].
 pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>> {
+    require_regular(path)?;
     std::fs::read(path).map_err(|e| DatasetError::io(path, e))
 }
 
-/// Reads a whole text file, mapping the error to [`DatasetError::Io`].
+/// Reads a whole regular text file, mapping the error to [`DatasetError::Io`].
 pub(crate) fn read_text(path: &Path) -> Result<String> {
+    require_regular(path)?;
     std::fs::read_to_string(path).map_err(|e| DatasetError::io(path, e))
 }
 

@@ -102,7 +102,8 @@ fn intrinsics(path: &Path, v: &Value, field: &str, width: u32, height: u32) -> R
     Ok(Intrinsics::from_matrix(&k, width, height))
 }
 
-/// A 4×4 row-major rigid transform; its rotation must be orthonormal to `1e-3` (the files carry 6 decimals).
+/// A 4×4 row-major rigid transform; its rotation must be orthonormal to `1e-3` (the files carry 6 decimals) and
+/// its origin in front of the camera.
 fn pose(path: &Path, v: &Value, field: &str) -> Result<Pose> {
     let m = matrix(path, v, field, 4, 4)?;
     if m[12..16] != [0.0, 0.0, 0.0, 1.0] {
@@ -115,6 +116,13 @@ fn pose(path: &Path, v: &Value, field: &str) -> Result<Pose> {
             path,
             field,
             format!("rotation is not orthonormal with det +1 (|RᵀR − I| = {ortho:.2e})"),
+        ));
+    }
+    if m[11] <= 0.0 {
+        return Err(bad(
+            path,
+            field,
+            format!("the object's origin is behind the camera (z = {} m)", m[11]),
         ));
     }
     Ok(pose_from_rt(r, Vector3::new(m[3], m[7], m[11])))

@@ -4,7 +4,9 @@
 //! (r, c, n) is at `r + 3c + 12n`; N = 1 may be stored as plain 3×4), `cls_indexes` (N×1 or 1×N, 1-based class
 //! ids), `intrinsic_matrix` 3×3, `factor_depth`, `center` N×2 (optional), `rotation_translation_matrix` 3×4
 //! (optional, absent in `data_syn`). Any of them may be double, single or an integer type: all are read.
-//! `vertmap` is not read (it is large and the tracker does not use it).
+//! `vertmap` is not read (it is large and the tracker does not use it). Checked: the file's framing (a file cut
+//! short is named as truncated), each pose finite, its rotation orthonormal with det +1 (to 1e-3, as `gt.json`'s)
+//! and its origin in front of the camera.
 
 use crate::error::{DatasetError, Result};
 use geometry::{pose_from_rt, pose_is_finite, Pose};
@@ -64,9 +66,67 @@ fn shape_str(size: &[usize]) -> String {
     size.iter().map(|s| s.to_string()).collect::<Vec<_>>().join("×")
 }
 
+/// Checks the MAT v5 framing: the 128-byte header, then data elements whose tags (type, byte count) must fit in
+/// the file. A file cut short (a copy that stopped, a full disk) is named as such instead of as a missing
+/// variable.
+fn check_framing(path: &Path, bytes: &[u8]) -> Result<()> {
+    if bytes.len() < 128 {
+        return Err(DatasetError::invalid(
+            path,
+            "MAT-file",
+            format!("truncated: {} bytes, shorter than the 128-byte header", bytes.len()),
+        ));
+    }
+    let little = match &bytes[126..128] {
+        b"IM" => true,
+        b"MI" => false,
+        _ => {
+            return Err(DatasetError::invalid(
+                path,
+                "MAT-file",
+                "not a MATLAB v5 file (no endian mark at byte 126)",
+            ))
+        }
+    };
+    let u32_at = |i: usize| {
+        let b: [u8; 4] = bytes[i..i + 4].try_into().unwrap_or([0; 4]);
+        if little {
+            u32::from_le_bytes(b)
+        } else {
+            u32::from_be_bytes(b)
+        }
+    };
+    let mut pos = 128usize;
+    while bytes.len() - pos >= 8 {
+        let (ty, n) = (u32_at(pos), u32_at(pos + 4) as usize);
+        if ty >> 16 != 0 {
+            // small data element: 4 bytes of data inside its 8-byte tag
+            pos += 8;
+            continue;
+        }
+        let end = pos + 8 + n;
+        if end > bytes.len() {
+            return Err(DatasetError::invalid(
+                path,
+                "MAT-file",
+                format!(
+                    "truncated: the data element at byte {pos} declares {n} bytes, the file ends {} bytes after its \
+                     tag ({} bytes in all)",
+                    bytes.len() - pos - 8,
+                    bytes.len()
+                ),
+            ));
+        }
+        // uncompressed elements are padded to 8 bytes, compressed ones (type 15) are not
+        pos = if ty == 15 { end } else { end.div_ceil(8) * 8 };
+    }
+    Ok(())
+}
+
 /// Reads a `-meta.mat` file.
 pub fn read_meta(path: &Path) -> Result<Meta> {
     let bytes = crate::error::read_bytes(path)?;
+    check_framing(path, &bytes)?;
     let mat = matfile::MatFile::parse(bytes.as_slice())
         .map_err(|e| DatasetError::invalid(path, "MAT-file", format!("cannot parse: {e:?}")))?;
 
@@ -101,6 +161,25 @@ pub fn read_meta(path: &Path) -> Result<Meta> {
                 path,
                 format!("poses[:,:,{k}]"),
                 "contains NaN or infinity",
+            ));
+        }
+        // the same test as gt.json's: orthonormal to 1e-3 with det +1
+        let ortho = (r.transpose() * r - Matrix3::identity()).amax();
+        if ortho > 1e-3 || r.determinant() < 0.0 {
+            return Err(DatasetError::invalid(
+                path,
+                format!("poses[:,:,{k}]"),
+                format!(
+                    "rotation is not orthonormal with det +1 (|RᵀR − I| = {ortho:.2e}, det {:.3})",
+                    r.determinant()
+                ),
+            ));
+        }
+        if t.z <= 0.0 {
+            return Err(DatasetError::invalid(
+                path,
+                format!("poses[:,:,{k}]"),
+                format!("the object's origin is behind the camera (z = {} m)", t.z),
             ));
         }
         poses.push(pose);

@@ -131,7 +131,7 @@ impl Sequence for YcbVideoSequence {
     }
     fn frame(&self, number: u32) -> Result<Frame> {
         let color_path = self.file(number, "color.png");
-        if !color_path.is_file() {
+        if !color_path.exists() {
             return Err(DatasetError::not_found(
                 &color_path,
                 format!("frame {number} of video {}", self.id),
@@ -141,7 +141,7 @@ impl Sequence for YcbVideoSequence {
         let color = read_color(&color_path)?;
         let (w, h) = color.dimensions();
         let depth_path = self.file(number, "depth.png");
-        let depth = if depth_path.is_file() {
+        let depth = if depth_path.exists() {
             Some(read_depth_png(&depth_path, meta.factor_depth)?)
         } else {
             None
@@ -156,7 +156,7 @@ impl Sequence for YcbVideoSequence {
             }
         }
         let label_path = self.file(number, "label.png");
-        let label = if label_path.is_file() {
+        let label = if label_path.exists() {
             Some(read_label(&label_path)?)
         } else {
             None

@@ -96,7 +96,7 @@ mod tests {
             "the mug moves between frames 1 and 2: {}",
             full[1].add_mm
         );
-        // a run killed after frame 1, then resumed, writes the same rows
+        // a run killed after frame 1, then resumed, writes the same rows (the interrupted track again from frame 1)
         assert_eq!(
             run_eval(&cfg("part.csv", Some((1, 1)), false), &method, &Quiet).unwrap(),
             1
@@ -105,7 +105,7 @@ mod tests {
             run_eval(&cfg("part.csv", None, false), &method, &Quiet).is_err(),
             "refuses to overwrite"
         );
-        assert_eq!(run_eval(&cfg("part.csv", None, true), &method, &Quiet).unwrap(), 1);
+        assert_eq!(run_eval(&cfg("part.csv", None, true), &method, &Quiet).unwrap(), 2);
         let untimed = |mut v: Vec<crate::records::FrameRecord>| {
             v.iter_mut().for_each(|r| r.ms_total = 0.0);
             v

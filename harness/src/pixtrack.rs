@@ -23,6 +23,7 @@ use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use std::sync::Arc;
+use tracker::align::config::ConfigError;
 use tracker::align::{
     refine, AlignConfig, BakedGridRenderer, CacheConfig, CachedRenderer, QueryFrame, ReferenceRenderer, ReferenceView,
     RefineError, RefineReport, RenderError, Termination,
@@ -203,6 +204,83 @@ impl PixTrackConfig {
         self.strides = strides;
         self.strides_rgbd = None;
     }
+
+    /// Refuses a configuration that cannot track, naming the field (a dotted path from the configuration's root,
+    /// as `--method-json` writes it): an empty pyramid (`strides`, `strides_rgbd`) or one that is not positive and
+    /// decreasing, a non-positive point voxel or texture factor, a negative or non-finite motion factor, cache
+    /// thresholds that are not numbers ≥ 0 or a cache of no view, gradient settings that are not finite, and what
+    /// [`AlignConfig::validate`] refuses (empty or all-zero iteration caps, non-positive damping, …).
+    pub fn validate(&self) -> std::result::Result<(), ConfigError> {
+        let pyramid = |field: &str, s: &[u32]| -> std::result::Result<(), ConfigError> {
+            if s.is_empty() {
+                return Err(ConfigError::new(
+                    field,
+                    "empty: no pyramid level to align on (coarse to fine, e.g. [4, 2, 1])",
+                ));
+            }
+            if s.contains(&0) || s.windows(2).any(|w| w[0] <= w[1]) {
+                return Err(ConfigError::new(
+                    field,
+                    format!("{s:?}: strides must be positive and decreasing, coarse to fine"),
+                ));
+            }
+            Ok(())
+        };
+        pyramid("strides", &self.strides)?;
+        if let Some(s) = &self.strides_rgbd {
+            pyramid("strides_rgbd", s)?;
+        }
+        self.align.validate().map_err(|e| e.under("align"))?;
+        if !(self.point_voxel_fraction.is_finite() && self.point_voxel_fraction > 0.0) {
+            return Err(ConfigError::new(
+                "point_voxel_fraction",
+                format!("{}: must be a finite number > 0", self.point_voxel_fraction),
+            ));
+        }
+        if self.texture_downsample == 0 {
+            return Err(ConfigError::new("texture_downsample", "0: must be 1 or more"));
+        }
+        if !(self.velocity_factor.is_finite() && self.velocity_factor >= 0.0) {
+            return Err(ConfigError::new(
+                "velocity_factor",
+                format!("{}: must be a finite number ≥ 0", self.velocity_factor),
+            ));
+        }
+        if let Some(c) = &self.cache {
+            for (f, v) in [
+                ("cache.max_translation", c.max_translation),
+                ("cache.max_rotation", c.max_rotation),
+                ("cache.depth_max_translation", c.depth_max_translation),
+                ("cache.depth_max_rotation", c.depth_max_rotation),
+            ] {
+                if !(v.is_finite() && v >= 0.0) {
+                    return Err(ConfigError::new(f, format!("{v}: must be a finite number ≥ 0")));
+                }
+            }
+            if c.capacity == 0 {
+                return Err(ConfigError::new(
+                    "cache.capacity",
+                    "0: a cache of no view (null switches the cache off)",
+                ));
+            }
+        }
+        let g = &self.gradient;
+        for (f, v) in [
+            ("gradient.sigma_pre", g.sigma_pre),
+            ("gradient.sigma_window", g.sigma_window),
+            ("gradient.contrast_floor", g.contrast_floor),
+        ] {
+            if let Some(v) = v {
+                if !(v.is_finite() && v >= 0.0) {
+                    return Err(ConfigError::new(f, format!("{v}: must be a finite number ≥ 0")));
+                }
+            }
+        }
+        if self.reference == ReferenceSource::StaticKeyframe && self.keyframes_subdir.is_empty() {
+            return Err(ConfigError::new("keyframes_subdir", "empty: no keyframe folder"));
+        }
+        Ok(())
+    }
 }
 
 impl Default for PixTrackConfig {
@@ -301,6 +379,14 @@ impl PixTrackMethod {
                 "{e} (build it with `make nerf OBJ={object}`, or use --template mesh)"
             ))
         })?;
+        if asset.manifest.object != object {
+            return Err(HarnessError::Config(format!(
+                "{}: field `object`: the asset is of {}, not of {object} (an asset copied from another object's \
+                 folder?)",
+                dir.join("manifest.json").display(),
+                asset.manifest.object
+            )));
+        }
         // checked at load: finite, 0.5–2
         let scale = asset.manifest.scale;
         if self.cfg.nerf_scale != NerfScale::Off && asset.manifest.eval.get("calibration").is_none() {
@@ -492,6 +578,8 @@ impl PixTrackMethod {
     /// A tracker of `object` configured by `cfg` instead of the method's own settings (the assets loaded so far
     /// are reused): lets a benchmark compare settings without loading each NeRF again.
     pub fn tracker_with(&self, object: &str, mode: Mode, cfg: &PixTrackConfig) -> Result<PixTrack> {
+        cfg.validate()
+            .map_err(|e| HarnessError::Config(format!("the pixtrack method's configuration: {e}")))?;
         if cfg.reference == ReferenceSource::StaticKeyframe {
             let dir = cfg.assets.join(object).join(&cfg.keyframes_subdir);
             let kf = KeyframeRenderer::load(&dir, 8)?;

@@ -1,5 +1,8 @@
 //! The per-frame CSV of a run: one row per (video, frame, object, mode), appended and flushed as each frame is
-//! scored, so a killed run loses nothing; [`read_records`] lets `--resume` find where each track stopped.
+//! scored, so a killed run loses nothing; [`read_records_for_resume`] lets `--resume` find which tracks are done.
+//! [`read_records`] checks what it reads (header, field counts, values, duplicate keys, a torn last line) and
+//! [`read_inputs`] what `pixtrack table` and `merge` are given (the same file twice, an empty one, a key in two
+//! files); every error names the file and line.
 //!
 //! Columns: `method, mode, video, frame, object, status, relocalized, add_mm, adds_mm, rot_err_deg,
 //! trans_err_mm, cache_hit, iterations, ms_render, ms_features, ms_optimize, ms_total, est_T_cam_obj,
@@ -139,28 +142,119 @@ impl FrameRecord {
     }
 }
 
-/// Appends rows to a per-frame CSV, writing the header only when the file is new or empty; every row is
-/// flushed at once.
+/// The columns a per-frame CSV must have (the last four are optional: files from before them read without).
+const REQUIRED_COLUMNS: [&str; 19] = [
+    "method",
+    "mode",
+    "video",
+    "frame",
+    "object",
+    "status",
+    "relocalized",
+    "add_mm",
+    "adds_mm",
+    "rot_err_deg",
+    "trans_err_mm",
+    "cache_hit",
+    "iterations",
+    "ms_render",
+    "ms_features",
+    "ms_optimize",
+    "ms_total",
+    "est_T_cam_obj",
+    "gt_T_cam_obj",
+];
+
+/// The header line this build writes.
+fn header_line() -> String {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    // serialising one row writes the header from the field names
+    let _ = w.serialize(FrameRecord {
+        method: String::new(),
+        mode: String::new(),
+        video: String::new(),
+        frame: 0,
+        object: String::new(),
+        status: Status::Ok,
+        relocalized: false,
+        add_mm: 0.0,
+        adds_mm: 0.0,
+        rot_err_deg: 0.0,
+        trans_err_mm: 0.0,
+        cache_hit: false,
+        iterations: 0,
+        ms_render: 0.0,
+        ms_features: 0.0,
+        ms_optimize: 0.0,
+        ms_total: 0.0,
+        est: String::new(),
+        gt: String::new(),
+        reason: String::new(),
+        prj_px: None,
+        along_ray_mm: None,
+        across_ray_mm: None,
+    });
+    let bytes = w.into_inner().unwrap_or_default();
+    let text = String::from_utf8_lossy(&bytes);
+    text.lines().next().unwrap_or_default().to_string()
+}
+
+/// Appends rows to a per-frame CSV, writing the header only when the file is new or empty. Each row is written
+/// whole, header and line end included, by one `write` on a file opened for appending, so a killed run leaves
+/// whole rows and at most one last line without its line end (which [`read_records`] refuses and
+/// [`read_records_for_resume`] drops).
 pub struct RecordWriter {
     path: PathBuf,
-    inner: csv::Writer<std::fs::File>,
+    file: std::fs::File,
+    header: bool,
 }
 
 fn io_err(path: &Path, e: impl std::fmt::Display) -> HarnessError {
     HarnessError::Config(format!("{}: {e}", path.display()))
 }
 
+/// An error unless `path` is missing or a regular file: a FIFO or a device would block the read, a folder is not
+/// a file.
+pub fn require_regular(path: &Path) -> Result<()> {
+    match std::fs::metadata(path) {
+        Ok(m) if !m.is_file() => Err(io_err(
+            path,
+            if m.is_dir() {
+                "is a folder, not a file"
+            } else {
+                "not a regular file (a FIFO, socket or device)"
+            },
+        )),
+        _ => Ok(()),
+    }
+}
+
 impl RecordWriter {
     /// Opens `path` for appending (creating parent folders). A last line left unfinished by a killed run is cut
-    /// off first, so appended rows start on a line of their own.
+    /// off first, so appended rows start on a line of their own. A file whose header is not this build's (written
+    /// with other columns) is refused: rows appended to it would not line up with its header.
     pub fn append(path: &Path) -> Result<Self> {
         if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
         }
+        require_regular(path)?;
         if let Ok(bytes) = std::fs::read(path) {
             if !bytes.is_empty() && !bytes.ends_with(b"\n") {
                 let keep = bytes.iter().rposition(|b| *b == b'\n').map(|i| i + 1).unwrap_or(0);
                 std::fs::write(path, &bytes[..keep]).map_err(|e| io_err(path, e))?;
+            }
+            let first = bytes.split(|b| *b == b'\n').next().unwrap_or_default();
+            let first = String::from_utf8_lossy(first);
+            let want = header_line();
+            if bytes.contains(&b'\n') && first.trim_end_matches('\r') != want {
+                return Err(io_err(
+                    path,
+                    format!(
+                        "line 1: written with other columns than this build's ({}); rows cannot be appended to it: \
+                         track the run again in a new folder",
+                        first.trim_end()
+                    ),
+                ));
             }
         }
         let fresh = std::fs::metadata(path).map(|m| m.len() == 0).unwrap_or(true);
@@ -169,38 +263,285 @@ impl RecordWriter {
             .append(true)
             .open(path)
             .map_err(|e| io_err(path, e))?;
-        let inner = csv::WriterBuilder::new().has_headers(fresh).from_writer(file);
         Ok(RecordWriter {
             path: path.to_path_buf(),
-            inner,
+            file,
+            header: fresh,
         })
     }
-    /// Writes and flushes one row.
+    /// Writes one row (with the header first when the file is new) in one `write`.
     pub fn write(&mut self, r: &FrameRecord) -> Result<()> {
-        self.inner.serialize(r).map_err(|e| io_err(&self.path, e))?;
-        self.inner.flush().map_err(|e| io_err(&self.path, e))
+        use std::io::Write;
+        let mut w = csv::WriterBuilder::new()
+            .has_headers(self.header)
+            .from_writer(Vec::new());
+        w.serialize(r).map_err(|e| io_err(&self.path, e))?;
+        let bytes = w.into_inner().map_err(|e| io_err(&self.path, e.error()))?;
+        self.file.write_all(&bytes).map_err(|e| io_err(&self.path, e))?;
+        self.header = false;
+        Ok(())
     }
 }
 
-/// Reads a per-frame CSV (gzip-compressed when the name ends in `.gz`, as the committed result CSVs are). A last
-/// line cut by a crash (unparsable) is dropped; a bad line elsewhere is an error naming the file and line.
-pub fn read_records(path: &Path) -> Result<Vec<FrameRecord>> {
-    let file = std::fs::File::open(path).map_err(|e| io_err(path, e))?;
-    let input: Box<dyn std::io::Read> = if path.extension().is_some_and(|e| e == "gz") {
-        Box::new(flate2::read::GzDecoder::new(std::io::BufReader::new(file)))
-    } else {
-        Box::new(std::io::BufReader::new(file))
-    };
-    let mut rdr = csv::ReaderBuilder::new().flexible(true).from_reader(input);
-    let rows: Vec<std::result::Result<FrameRecord, csv::Error>> = rdr.deserialize().collect();
-    let n = rows.len();
-    let mut out = Vec::with_capacity(n);
-    for (i, r) in rows.into_iter().enumerate() {
-        match r {
-            Ok(r) => out.push(r.complete()),
-            Err(_) if i + 1 == n => break,
-            Err(e) => return Err(io_err(path, format!("line {}: {e}", i + 2))),
+/// Rewrites `path` with `rows` only (header first), through a temporary file and a rename, so that a crash leaves
+/// the old file or the new one.
+pub fn rewrite_records(path: &Path, rows: &[FrameRecord]) -> Result<()> {
+    let tmp = path.with_extension("csv.tmp");
+    let _ = std::fs::remove_file(&tmp);
+    {
+        let mut w = RecordWriter::append(&tmp)?;
+        for r in rows {
+            w.write(r)?;
         }
+        w.file.sync_all().map_err(|e| io_err(&tmp, e))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| io_err(path, e))
+}
+
+/// A row's key: (method, mode, video, object, frame).
+pub type RecordKey = (String, String, String, String, u32);
+
+impl FrameRecord {
+    /// The row's key: (method, mode, video, object, frame); a run has one row per key.
+    pub fn key(&self) -> RecordKey {
+        (
+            self.method.clone(),
+            self.mode.clone(),
+            self.video.clone(),
+            self.object.clone(),
+            self.frame,
+        )
+    }
+
+    /// What is wrong with the row's values, as (field, what), or `None`: errors must be numbers ≥ 0 (infinite
+    /// only in a failed row), times finite and ≥ 0, the poses 12 numbers (the GT's finite), an `ok` row without a
+    /// failure reason, a known mode.
+    pub fn invalid_field(&self) -> Option<(&'static str, String)> {
+        let failed = self.status == Status::Failed;
+        if self.mode != "rgb" && self.mode != "rgbd" {
+            return Some(("mode", format!("{:?} is neither rgb nor rgbd", self.mode)));
+        }
+        for (name, v) in [
+            ("add_mm", self.add_mm),
+            ("adds_mm", self.adds_mm),
+            ("rot_err_deg", self.rot_err_deg),
+            ("trans_err_mm", self.trans_err_mm),
+        ] {
+            if v.is_nan() || v < 0.0 || (v.is_infinite() && !failed) {
+                return Some((
+                    name,
+                    format!("{v} is not an error (a number ≥ 0, infinite only in a failed row)"),
+                ));
+            }
+        }
+        for (name, v) in [
+            ("ms_render", self.ms_render),
+            ("ms_features", self.ms_features),
+            ("ms_optimize", self.ms_optimize),
+            ("ms_total", self.ms_total),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Some((name, format!("{v} is not a time (a finite number ≥ 0)")));
+            }
+        }
+        if let Some(v) = self.prj_px {
+            if v.is_nan() || v < 0.0 {
+                return Some(("prj_px", format!("{v} is not a reprojection error (≥ 0)")));
+            }
+        }
+        for (name, v) in [
+            ("along_ray_mm", self.along_ray_mm),
+            ("across_ray_mm", self.across_ray_mm),
+        ] {
+            if let Some(v) = v {
+                if v.is_nan() || (v.is_infinite() && !failed) || (name == "across_ray_mm" && v < 0.0) {
+                    return Some((name, format!("{v} is not a distance")));
+                }
+            }
+        }
+        match pose_from_field(&self.gt) {
+            Some(p) if geometry::pose_is_finite(&p) => {}
+            _ => return Some(("gt_T_cam_obj", "not 12 finite numbers".into())),
+        }
+        if pose_from_field(&self.est).is_none() {
+            return Some(("est_T_cam_obj", "not 12 numbers".into()));
+        }
+        if !failed && !self.reason.is_empty() {
+            return Some(("reason", format!("an ok row with a failure reason ({:?})", self.reason)));
+        }
+        None
+    }
+}
+
+/// Reads a per-frame CSV (gzip-compressed when the name ends in `.gz`, as the committed result CSVs are) and checks
+/// it: the header names the per-frame columns, every row has as many fields as the header and parses, its values
+/// are plausible ([`FrameRecord::invalid_field`]), and no key appears twice. A last line without its line end (a
+/// row a killed run was writing) is an error too: in a finished run it is corruption (`--resume` repairs it, with
+/// [`read_records_for_resume`]). Errors name the file and the line. An empty file is no rows.
+pub fn read_records(path: &Path) -> Result<Vec<FrameRecord>> {
+    read_checked(path, false).map(|(rows, _)| rows)
+}
+
+/// [`read_records`] for `--resume`: a last line without its line end is dropped instead (`true` when one was).
+pub fn read_records_for_resume(path: &Path) -> Result<(Vec<FrameRecord>, bool)> {
+    read_checked(path, true)
+}
+
+/// Reads the whole file, decompressed.
+fn read_bytes(path: &Path) -> Result<Vec<u8>> {
+    use std::io::Read;
+    require_regular(path)?;
+    let file = std::fs::File::open(path).map_err(|e| io_err(path, e))?;
+    let mut bytes = Vec::new();
+    if path.extension().is_some_and(|e| e == "gz") {
+        flate2::read::GzDecoder::new(std::io::BufReader::new(file))
+            .read_to_end(&mut bytes)
+            .map_err(|e| io_err(path, format!("not a readable gzip file ({e})")))?;
+    } else {
+        std::io::BufReader::new(file)
+            .read_to_end(&mut bytes)
+            .map_err(|e| io_err(path, e))?;
+    }
+    Ok(bytes)
+}
+
+fn read_checked(path: &Path, drop_torn: bool) -> Result<(Vec<FrameRecord>, bool)> {
+    let mut bytes = read_bytes(path)?;
+    let mut torn = false;
+    if !bytes.is_empty() && !bytes.ends_with(b"\n") {
+        let keep = bytes.iter().rposition(|b| *b == b'\n').map(|i| i + 1).unwrap_or(0);
+        if !drop_torn {
+            let line = bytes[..keep].iter().filter(|b| **b == b'\n').count() + 1;
+            return Err(io_err(
+                path,
+                format!(
+                    "line {line}: torn row (the file ends without a line end, as a run killed while writing it \
+                     leaves it; `pixtrack eval --resume` on its run folder repairs it)"
+                ),
+            ));
+        }
+        bytes.truncate(keep);
+        torn = true;
+    }
+    if bytes.is_empty() {
+        return Ok((Vec::new(), torn));
+    }
+    let mut rdr = csv::ReaderBuilder::new().flexible(true).from_reader(bytes.as_slice());
+    let headers = rdr
+        .headers()
+        .map_err(|e| io_err(path, format!("line 1: not a per-frame CSV ({e})")))?
+        .clone();
+    if let Some(c) = REQUIRED_COLUMNS.iter().find(|c| !headers.iter().any(|h| h == **c)) {
+        return Err(io_err(
+            path,
+            format!("line 1: not a per-frame CSV (its header has no column `{c}`)"),
+        ));
+    }
+    let mut out = Vec::new();
+    let mut seen: std::collections::HashMap<RecordKey, u64> = std::collections::HashMap::new();
+    for rec in rdr.records() {
+        let rec = rec.map_err(|e| {
+            let line = e.position().map(|p| p.line()).unwrap_or(0);
+            io_err(path, format!("line {line}: {e}"))
+        })?;
+        let line = rec.position().map(|p| p.line()).unwrap_or(0);
+        if rec.len() != headers.len() {
+            return Err(io_err(
+                path,
+                format!(
+                    "line {line}: {} fields, the header has {} (a torn or foreign row)",
+                    rec.len(),
+                    headers.len()
+                ),
+            ));
+        }
+        let r: FrameRecord = rec
+            .deserialize(Some(&headers))
+            .map_err(|e| io_err(path, format!("line {line}: {}", deser_msg(&e, &headers))))?;
+        if let Some((field, what)) = r.invalid_field() {
+            return Err(io_err(path, format!("line {line}: field `{field}`: {what}")));
+        }
+        if let Some(first) = seen.insert(r.key(), line) {
+            return Err(io_err(
+                path,
+                format!(
+                    "line {line}: a second row for method {} mode {} video {} object {} frame {} (the first is line \
+                     {first})",
+                    r.method, r.mode, r.video, r.object, r.frame
+                ),
+            ));
+        }
+        out.push(r.complete());
+    }
+    Ok((out, torn))
+}
+
+/// A deserialisation error as "field `name`: what" where the field is known.
+fn deser_msg(e: &csv::Error, headers: &csv::StringRecord) -> String {
+    if let csv::ErrorKind::Deserialize { err, .. } = e.kind() {
+        let field = err
+            .field()
+            .and_then(|i| headers.get(i as usize))
+            .map(|h| format!("field `{h}`: "))
+            .unwrap_or_default();
+        return format!("{field}{}", err.kind());
+    }
+    e.to_string()
+}
+
+/// Reads the per-frame CSVs of `inputs` (as `pixtrack table` and `merge` take them) with [`read_records`] each, and
+/// refuses the same file given twice, a file without rows, and a key found in two of them; errors name the files
+/// (and lines). Returns each file's rows, in input order.
+pub fn read_inputs(inputs: &[PathBuf]) -> Result<Vec<(PathBuf, Vec<FrameRecord>)>> {
+    if inputs.is_empty() {
+        return Err(HarnessError::Config("no per-frame CSV given".into()));
+    }
+    let mut out: Vec<(PathBuf, Vec<FrameRecord>)> = Vec::with_capacity(inputs.len());
+    let mut canon: Vec<PathBuf> = Vec::new();
+    let mut seen: std::collections::HashMap<RecordKey, (usize, usize)> = std::collections::HashMap::new();
+    for input in inputs {
+        let csv = crate::provenance::frames_csv_of(input);
+        if !csv.exists() {
+            return Err(io_err(
+                &csv,
+                "no per-frame CSV there (expected a run folder with frames.csv, or a .csv / .csv.gz file)",
+            ));
+        }
+        let c = std::fs::canonicalize(&csv).map_err(|e| io_err(&csv, e))?;
+        if let Some(i) = canon.iter().position(|p| *p == c) {
+            return Err(io_err(
+                &csv,
+                format!(
+                    "given twice (also as {}): its rows would count twice",
+                    out[i].0.display()
+                ),
+            ));
+        }
+        canon.push(c);
+        let rows = read_records(&csv)?;
+        if rows.is_empty() {
+            return Err(io_err(&csv, "holds no row"));
+        }
+        for (k, r) in rows.iter().enumerate() {
+            if let Some((f, j)) = seen.insert(r.key(), (out.len(), k)) {
+                return Err(io_err(
+                    &csv,
+                    format!(
+                        "row {} (method {} mode {} video {} object {} frame {}) is also row {} of {}: overlapping runs \
+                         or shards, or a copy",
+                        k + 1,
+                        r.method,
+                        r.mode,
+                        r.video,
+                        r.object,
+                        r.frame,
+                        j + 1,
+                        out[f].0.display()
+                    ),
+                ));
+            }
+        }
+        out.push((csv, rows));
     }
     Ok(out)
 }
@@ -305,7 +646,10 @@ mod tests {
         let text = std::fs::read_to_string(&p).unwrap();
         assert_eq!(text.matches("method,mode").count(), 1);
         std::fs::write(&p, format!("{text}pixtrack,rgb,0050,3,003_cr")).unwrap(); // killed mid-row
-        let rows = read_records(&p).unwrap();
+        let e = read_records(&p).unwrap_err().to_string();
+        assert!(e.contains("frames.csv: line 4: torn row"), "{e}");
+        let (rows, torn) = read_records_for_resume(&p).unwrap();
+        assert!(torn);
         assert_eq!(rows.iter().map(|r| r.frame).collect::<Vec<_>>(), [1, 2]);
         RecordWriter::append(&p)
             .unwrap()

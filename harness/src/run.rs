@@ -1,14 +1,16 @@
 //! `pixtrack eval`'s driver: the work list (every (video, object) track of the chosen videos and objects),
 //! sharding, streaming the frames of each track through the [`protocol`](crate::protocol), appending each
-//! scored frame to the per-frame CSV, and resuming a killed run where each track stopped.
+//! scored frame to the per-frame CSV, and resuming a killed run: tracks it finished are kept, the one it was
+//! tracking is tracked again from its first frame (so a resumed run's poses equal an uninterrupted run's).
+//! RGB-D frames without a single depth measurement are warned about and counted ([`RunReport`]).
 //!
 //! The tracking method is anything that implements [`Method`]: it builds a per-track [`TrackStep`] over
 //! [`Frame`]s. In `rgb` mode the frames reach the method without depth.
 
 use crate::error::{HarnessError, Result};
 use crate::metrics::PointTree;
-use crate::protocol::{run_track, ProtocolConfig, Reloc, Status, TrackStep};
-use crate::records::{pose_from_field, read_records, FrameRecord, RecordWriter};
+use crate::protocol::{run_track, ProtocolConfig, Status, TrackStep};
+use crate::records::{read_records_for_resume, rewrite_records, FrameRecord, RecordWriter};
 use datasets::sequence::{Frame, Sequence, YcbVideoSequence};
 use geometry::Pose;
 use nalgebra::Point3;
@@ -62,7 +64,8 @@ pub struct EvalConfig {
     pub out_csv: PathBuf,
     /// Method name written in every row.
     pub method: String,
-    /// Continue a killed run: tracks already complete are skipped, a partial one continues after its last row.
+    /// Continue a killed run: tracks already complete are kept, a partial one is tracked again from its first frame
+    /// (its rows dropped).
     pub resume: bool,
 }
 
@@ -122,28 +125,54 @@ pub fn refuse_existing(cfg: &EvalConfig) -> Result<()> {
     Ok(())
 }
 
+/// What a run did besides its rows.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RunReport {
+    /// Frames scored by this call.
+    pub scored: usize,
+    /// RGB-D frames that reached the method without a single depth measurement (no depth file, or every pixel 0),
+    /// per (video, object): tracked on colour alone although their rows say `rgbd`.
+    pub frames_without_depth: BTreeMap<(String, String), usize>,
+    /// Tracks of an interrupted run whose rows were dropped to track them again from their first frame (resume).
+    pub restarted: Vec<TrackJob>,
+    /// The tracks tracked by this call (on resume: those that were not complete).
+    pub tracked: Vec<TrackJob>,
+}
+
 /// Runs every job, appending to `cfg.out_csv`. Returns the number of frames scored by this call.
 pub fn run_eval<M: Method>(cfg: &EvalConfig, method: &M, progress: &dyn Progress) -> Result<usize> {
+    run_eval_report(cfg, method, progress).map(|r| r.scored)
+}
+
+/// One job with its frames.
+struct Planned {
+    job: TrackJob,
+    class_id: u32,
+    seq: YcbVideoSequence,
+    numbers: Vec<u32>,
+}
+
+/// [`run_eval`] with its [`RunReport`]. With `cfg.resume`, a track whose rows are exactly its frames is kept and
+/// any other track's rows (the track a kill interrupted, or one with a torn last row) are dropped and the track is
+/// tracked again from its first frame: its motion state and reference cache then are what an uninterrupted run
+/// had, so the resumed run's poses equal an uninterrupted run's.
+pub fn run_eval_report<M: Method>(cfg: &EvalConfig, method: &M, progress: &dyn Progress) -> Result<RunReport> {
     let classes_path = cfg.dataset.join("image_sets/classes.txt");
     let classes = datasets::image_sets::read_classes(&classes_path)?;
-    let done: Vec<FrameRecord> = if cfg.resume && cfg.out_csv.is_file() {
-        read_records(&cfg.out_csv)?
+    let (done, torn): (Vec<FrameRecord>, bool) = if cfg.resume && cfg.out_csv.is_file() {
+        read_records_for_resume(&cfg.out_csv)?
     } else {
-        vec![]
+        (vec![], false)
     };
     refuse_existing(cfg)?;
-    let mut last: BTreeMap<(String, String), &FrameRecord> = BTreeMap::new();
-    for r in &done {
-        if r.method == cfg.method && r.mode == cfg.mode.as_str() {
-            let key = (r.video.clone(), r.object.clone());
-            if last.get(&key).is_none_or(|p| p.frame < r.frame) {
-                last.insert(key, r);
-            }
+    let mut plans = Vec::with_capacity(cfg.jobs.len());
+    for (i, job) in cfg.jobs.iter().enumerate() {
+        if cfg.jobs[..i].contains(job) {
+            return Err(HarnessError::Config(format!(
+                "video {} object {}: listed twice (its rows would be written twice)",
+                job.video, job.object
+            )));
         }
-    }
-    let mut writer = RecordWriter::append(&cfg.out_csv)?;
-    let mut scored = 0usize;
-    for job in &cfg.jobs {
         let class_id = classes
             .iter()
             .position(|c| c == &job.object)
@@ -152,7 +181,7 @@ pub fn run_eval<M: Method>(cfg: &EvalConfig, method: &M, progress: &dyn Progress
             + 1;
         let seq = YcbVideoSequence::open(&cfg.dataset, &job.video)?;
         let video_dir = cfg.dataset.join("data").join(&job.video);
-        let (mut numbers, missing) = track_frames(seq.frame_numbers(), cfg.frames, &video_dir.display().to_string())?;
+        let (numbers, missing) = track_frames(seq.frame_numbers(), cfg.frames, &video_dir.display().to_string())?;
         if missing > 0 {
             tracing::warn!(
                 "{}: {missing} frames missing between its first and last selected frame ({}–{}); the track jumps \
@@ -162,48 +191,142 @@ pub fn run_eval<M: Method>(cfg: &EvalConfig, method: &M, progress: &dyn Progress
                 numbers[numbers.len() - 1]
             );
         }
-        // resume: continue after the last written frame, from the state the protocol had there
-        let mut start: Option<Pose> = None;
-        if let Some(prev) = last.get(&(job.video.clone(), job.object.clone())) {
-            numbers.retain(|n| *n > prev.frame);
-            let failed = prev.status == Status::Failed;
-            if !(failed && cfg.protocol.reloc == Reloc::Oracle) {
-                start = pose_from_field(&prev.est);
-            }
-            if numbers.is_empty() {
-                continue;
+        plans.push(Planned {
+            job: job.clone(),
+            class_id,
+            seq,
+            numbers,
+        });
+    }
+    let mut report = RunReport::default();
+    // resume: which tracks are complete; the rows of the others go
+    let mut complete: Vec<bool> = vec![false; plans.len()];
+    if cfg.resume && (!done.is_empty() || torn) {
+        let of_job = |r: &FrameRecord, p: &Planned| {
+            r.method == cfg.method && r.mode == cfg.mode.as_str() && r.video == p.job.video && r.object == p.job.object
+        };
+        for (k, p) in plans.iter().enumerate() {
+            let frames: Vec<u32> = done.iter().filter(|r| of_job(r, p)).map(|r| r.frame).collect();
+            complete[k] = frames == p.numbers;
+            if !complete[k] && !frames.is_empty() {
+                tracing::info!(
+                    "{}: video {} object {}: {} rows of an interrupted track dropped; tracking it again from frame {}",
+                    cfg.out_csv.display(),
+                    p.job.video,
+                    p.job.object,
+                    frames.len(),
+                    p.numbers[0]
+                );
+                report.restarted.push(p.job.clone());
             }
         }
+        let keep: Vec<FrameRecord> = done
+            .iter()
+            .filter(|r| plans.iter().zip(&complete).all(|(p, c)| *c || !of_job(r, p)))
+            .cloned()
+            .collect();
+        if torn || keep.len() != done.len() {
+            rewrite_records(&cfg.out_csv, &keep)?;
+        }
+    }
+    let mut writer = RecordWriter::append(&cfg.out_csv)?;
+    for (p, complete) in plans.iter().zip(complete) {
+        if complete {
+            continue;
+        }
+        let job = &p.job;
+        report.tracked.push(job.clone());
         let (points, _diameter) = method.model(&job.object)?;
         let tree = PointTree::new(&points);
         let mut tracker = method.tracker(&job.object, cfg.mode)?;
-        progress.start_track(job, numbers.len() as u64);
+        progress.start_track(job, p.numbers.len() as u64);
         let mut error: Option<HarnessError> = None;
-        let frames = numbers.iter().map_while(|n| match load(&seq, *n, class_id, cfg.mode) {
-            Ok(x) => Some(x),
-            Err(e) => {
-                error = Some(e);
-                None
-            }
-        });
+        let mut without_depth = 0usize;
+        let frames = p
+            .numbers
+            .iter()
+            .map_while(|n| match load(&p.seq, *n, p.class_id, cfg.mode) {
+                Ok(x) => {
+                    if cfg.mode == Mode::Rgbd && !has_depth(&x.1) {
+                        tracing::warn!(
+                        "video {} frame {n}: no depth measurement in this RGB-D frame (no depth file, or every pixel \
+                         0): {} is tracked on colour alone here",
+                        job.video,
+                        job.object
+                    );
+                        without_depth += 1;
+                    }
+                    Some(x)
+                }
+                Err(e) => {
+                    error = Some(e);
+                    None
+                }
+            });
         let mut write_err: Option<HarnessError> = None;
-        let tracked = run_track(&mut tracker, frames, &tree, &cfg.protocol, start, |s| {
+        let tracked = run_track(&mut tracker, frames, &tree, &cfg.protocol, None, |s| {
             if write_err.is_none() {
-                let rec = FrameRecord::from_scored(&cfg.method, cfg.mode.as_str(), &job.video, &job.object, s);
+                let rec = sanitized(FrameRecord::from_scored(
+                    &cfg.method,
+                    cfg.mode.as_str(),
+                    &job.video,
+                    &job.object,
+                    s,
+                ));
                 if let Err(e) = writer.write(&rec) {
                     write_err = Some(e);
                 }
-                scored += 1;
+                report.scored += 1;
                 progress.frame_done(s.status == Status::Failed);
             }
         });
         progress.end_track();
+        if without_depth > 0 {
+            report
+                .frames_without_depth
+                .insert((job.video.clone(), job.object.clone()), without_depth);
+        }
         if let Some(e) = error.or(write_err) {
             return Err(e);
         }
         tracked?;
     }
-    Ok(scored)
+    Ok(report)
+}
+
+/// Whether the frame has at least one depth measurement.
+fn has_depth(f: &Frame) -> bool {
+    f.depth
+        .as_ref()
+        .is_some_and(|d| d.data.iter().any(|v| v.is_finite() && *v > 0.0))
+}
+
+/// A row whose estimate was not a pose (a method returned NaN): failed, its errors infinite, so that no reader takes
+/// NaN for a number.
+fn sanitized(mut r: FrameRecord) -> FrameRecord {
+    let bad = [r.add_mm, r.adds_mm, r.rot_err_deg, r.trans_err_mm]
+        .iter()
+        .any(|v| v.is_nan());
+    if bad {
+        r.status = Status::Failed;
+        if r.reason.is_empty() || r.reason == crate::protocol::REASON_THRESHOLDS {
+            r.reason = "the method returned a pose that is not finite".into();
+        }
+        for v in [&mut r.add_mm, &mut r.adds_mm, &mut r.rot_err_deg, &mut r.trans_err_mm] {
+            if v.is_nan() {
+                *v = f64::INFINITY;
+            }
+        }
+        for v in [&mut r.along_ray_mm, &mut r.prj_px] {
+            if v.is_some_and(|x| x.is_nan()) {
+                *v = None;
+            }
+        }
+        if r.across_ray_mm.is_some_and(|x| x.is_nan()) {
+            r.across_ray_mm = None;
+        }
+    }
+    r
 }
 
 /// The frames of one track: the video's frame numbers (sorted) within `range` (inclusive), and how many numbers are

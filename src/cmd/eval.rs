@@ -5,7 +5,7 @@ use anyhow::{bail, Context};
 use datasets::poses::PoseIndex;
 use datasets::root::YcbRoot;
 use harness::protocol::{ProtocolConfig, Reloc};
-use harness::run::{run_eval, shard, EvalConfig, Mode, Progress, TrackJob};
+use harness::run::{run_eval_report, shard, EvalConfig, Mode, Progress, TrackJob};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 
@@ -78,10 +78,14 @@ pub struct Args {
     #[arg(long)]
     pub frames: Option<String>,
     /// Run folder: frames.csv, summary.json, config.json, method.json, code.json (the build that tracked it) and
-    /// the BOP CSV go there.
+    /// the BOP CSV go there. A run locks it (run.lock): a second process using the same folder is refused, naming
+    /// the holder's pid.
     #[arg(long, default_value = "work/runs/latest")]
     pub out: PathBuf,
-    /// Continue a killed run in --out to identical numbers.
+    /// Continue a killed run in --out to identical numbers: tracks it finished are kept, and the track it was
+    /// tracking when it stopped is tracked again from its first frame (its rows dropped, a torn last row
+    /// included), so its poses equal an uninterrupted run's. Refused when the folder's config.json or method.json
+    /// differs from this invocation's (naming the first field that differs).
     #[arg(long)]
     pub resume: bool,
     /// Reuse what --out holds when its config.json and method.json match this invocation's: a finished run is
@@ -251,6 +255,18 @@ fn baseline_config(args: &Args) -> anyhow::Result<harness::baselines::BaselineCo
 
 /// Runs the evaluation.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    for (flag, list) in [("--objects", &args.objects), ("--videos", &args.videos)] {
+        if let Some(d) = list
+            .iter()
+            .enumerate()
+            .find_map(|(i, x)| list[..i].contains(x).then_some(x))
+        {
+            bail!("{flag} lists {d} twice (its rows would be written twice)");
+        }
+    }
+    if args.out.exists() && !args.out.is_dir() {
+        bail!("--out {}: is a file, not a run folder", args.out.display());
+    }
     let root = YcbRoot::discover(args.ycb_root.as_deref())?;
     let index = PoseIndex::load(&root.poses_dir())?;
     let mut jobs = Vec::new();
@@ -284,7 +300,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         RelocArg::Oracle => Reloc::Oracle,
         RelocArg::None => Reloc::None,
     };
-    std::fs::create_dir_all(&args.out).with_context(|| format!("{}", args.out.display()))?;
     let mut cfg = EvalConfig {
         dataset: args.dataset.clone(),
         jobs,
@@ -301,9 +316,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .join("+"),
         resume: args.resume,
     };
-    let frames = root.model_frames().ok();
+    // models/model_frames.json: needed by the pixtrack method, used for the BOP CSV and diameters by the others;
+    // a file that is there but unreadable is an error naming it, whatever the method
+    let frames_path = root.models_dir().join("model_frames.json");
+    let frames = if frames_path.exists() {
+        Some(root.model_frames()?)
+    } else {
+        None
+    };
     let planned = Planned::of(&args)?;
     if let Planned::Pixtrack(p) = &planned {
+        // a configuration that cannot track is refused before any frame
+        p.validate()
+            .context("the pixtrack method's configuration (--method-json, --strides)")?;
         check_occluders(&p.occluder_runs, &cfg.protocol)?;
         // Rows tracked with other objects' estimates say so, like an ablation's.
         if !p.occluder_runs.is_empty() {
@@ -315,12 +340,26 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.method
         );
     }
+    std::fs::create_dir_all(&args.out).with_context(|| format!("{}", args.out.display()))?;
+    // one process per run folder, from here to the end of the run
+    let _lock = harness::run_lock::RunLock::acquire(&args.out, "pixtrack eval")?;
+    let (method, key) = match &planned {
+        Planned::Pixtrack(p) => (Some(serde_json::to_value(p)?), None),
+        Planned::Baseline(b) => (Some(serde_json::to_value(b)?), Some("baseline")),
+        Planned::Hold => (None, None),
+    };
+    if args.resume {
+        if let Reuse::Fresh(Some(why)) =
+            super::reuse::decide(&args.out, &serde_json::to_value(&cfg)?, method.as_ref(), key)
+        {
+            bail!(
+                "{}: --resume refused: the folder was made with another configuration ({why}); resume it with its \
+                 own arguments, use --reuse to track it again with these, or choose another --out",
+                args.out.display()
+            );
+        }
+    }
     if args.reuse {
-        let (method, key) = match &planned {
-            Planned::Pixtrack(p) => (Some(serde_json::to_value(p)?), None),
-            Planned::Baseline(b) => (Some(serde_json::to_value(b)?), Some("baseline")),
-            Planned::Hold => (None, None),
-        };
         let mut decision = super::reuse::decide(&args.out, &serde_json::to_value(&cfg)?, method.as_ref(), key);
         if args.reuse_code && matches!(decision, Reuse::Keep | Reuse::Continue) {
             if let Some(why) = super::reuse::other_code(&args.out)? {
@@ -350,6 +389,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     args.out.display()
                 );
                 std::fs::remove_file(&cfg.out_csv).with_context(|| format!("{}", cfg.out_csv.display()))?;
+                harness::depth_gaps::write(&args.out, &Default::default())?;
             }
             Reuse::Fresh(None) => {}
         }
@@ -375,8 +415,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .progress_chars("=> "),
     );
     let progress = Bars { bar };
-    let n = match planned {
-        Planned::Hold => run_eval(
+    let report = match planned {
+        Planned::Hold => run_eval_report(
             &cfg,
             &harness::hold::HoldMethod {
                 models_dir: root.models_dir(),
@@ -390,14 +430,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .context("the pixtrack method needs models/model_frames.json in the YCB root")?;
             std::fs::write(args.out.join("method.json"), serde_json::to_string_pretty(&method_cfg)?)?;
             let method = harness::pixtrack::PixTrackMethod::new(root.models_dir(), frames, method_cfg);
-            run_eval(&cfg, &method, &progress)?
+            run_eval_report(&cfg, &method, &progress)?
         }
         Planned::Baseline(bcfg) => {
             // written again after the run with the worker's resolved settings
             let planned = serde_json::json!({"baseline": bcfg});
             std::fs::write(args.out.join("method.json"), serde_json::to_string_pretty(&planned)?)?;
             let method = harness::baselines::BaselineMethod::new(root.models_dir(), frames.clone(), bcfg.clone());
-            let n = run_eval(&cfg, &method, &progress)?;
+            let n = run_eval_report(&cfg, &method, &progress)?;
             let resolved: serde_json::Map<String, serde_json::Value> = method.resolved_configs().into_iter().collect();
             let out = serde_json::json!({"baseline": bcfg, "worker_settings": resolved});
             std::fs::write(args.out.join("method.json"), serde_json::to_string_pretty(&out)?)?;
@@ -405,9 +445,32 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     };
     progress.bar.finish_and_clear();
+    // RGB-D frames without depth, per track: the tracks tracked now replace what the folder recorded for them
+    let mut depth = if cfg.resume {
+        harness::depth_gaps::read(&args.out)?
+    } else {
+        Default::default()
+    };
+    let tracked: Vec<&TrackJob> = cfg.jobs.iter().filter(|j| report.tracked.contains(j)).collect();
+    for j in tracked {
+        let k = harness::depth_gaps::key(&cfg.method, cfg.mode.as_str(), &j.video, &j.object);
+        match report.frames_without_depth.get(&(j.video.clone(), j.object.clone())) {
+            Some(n) => depth.insert(k, *n),
+            None => depth.remove(&k),
+        };
+    }
+    harness::depth_gaps::write(&args.out, &depth)?;
     let records = harness::records::read_records(&cfg.out_csv)?;
-    let summaries = super::merge::write_run_outputs(&args.out, &records, frames.as_ref())?;
-    eprintln!("{n} frames scored; {} rows in {}", records.len(), cfg.out_csv.display());
+    let summaries = super::merge::write_run_outputs(&args.out, &records, frames.as_ref(), &depth)?;
+    eprintln!(
+        "{} frames scored; {} rows in {}",
+        report.scored,
+        records.len(),
+        cfg.out_csv.display()
+    );
+    for l in super::merge::warnings(&records, &depth, &args.out) {
+        eprintln!("{l}");
+    }
     print!("{}", harness::table::detail_table_md(&summaries));
     Ok(())
 }

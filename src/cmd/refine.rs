@@ -104,12 +104,32 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let v: Vec<f64> = s
                 .split([',', ' '])
                 .filter(|x| !x.is_empty())
-                .map(|x| x.parse())
-                .collect::<Result<_, _>>()?;
+                .map(|x| {
+                    x.parse::<f64>()
+                        .with_context(|| format!("--init: {x:?} is not a number"))
+                })
+                .collect::<anyhow::Result<_>>()?;
             if v.len() != 12 {
                 bail!("--init needs 12 numbers, got {}", v.len());
             }
+            if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+                bail!("--init: {x} is not a finite number");
+            }
             let r = nalgebra::Matrix3::new(v[0], v[1], v[2], v[4], v[5], v[6], v[8], v[9], v[10]);
+            let ortho = (r.transpose() * r - nalgebra::Matrix3::identity()).amax();
+            if ortho > 1e-3 || r.determinant() < 0.0 {
+                bail!(
+                    "--init: its rotation (numbers 1–3, 5–7, 9–11) is not orthonormal with det +1 (|RᵀR − I| = \
+                     {ortho:.2e}, det {:.3})",
+                    r.determinant()
+                );
+            }
+            if v[11] <= 0.0 {
+                bail!(
+                    "--init: the object's origin is behind the camera (z = {} m, number 12)",
+                    v[11]
+                );
+            }
             pose_from_rt(r, Vector3::new(v[3], v[7], v[11]))
         }
         None => {
@@ -117,7 +137,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .perturb
                 .split_once(',')
                 .context("--perturb must be metres,degrees")?;
-            let (t, r): (f64, f64) = (t.parse()?, r.parse()?);
+            let (t, r): (f64, f64) = (
+                t.trim()
+                    .parse()
+                    .with_context(|| format!("--perturb: {t:?} is not a number of metres"))?,
+                r.trim()
+                    .parse()
+                    .with_context(|| format!("--perturb: {r:?} is not a number of degrees"))?,
+            );
+            if !(t.is_finite() && t >= 0.0 && r.is_finite() && r >= 0.0) {
+                bail!(
+                    "--perturb {}: metres and degrees must be finite numbers ≥ 0",
+                    args.perturb
+                );
+            }
             let p = Perturbation {
                 translation_m: t,
                 rotation_deg: r,

@@ -45,6 +45,8 @@ impl TuningArgs {
         if let Some(j) = &self.method_json {
             *cfg = merged_config(cfg, j).with_context(|| format!("--method-json {j}"))?;
         }
+        cfg.validate()
+            .context("the pixtrack method's configuration (--align, --strides, --method-json)")?;
         Ok(())
     }
     /// The alignment configuration: the defaults with `--align` applied.

@@ -407,3 +407,206 @@ impl Default for AlignConfig {
         }
     }
 }
+
+/// A configuration that cannot track, refused before any frame: the field (a dotted path, e.g.
+/// `lm.max_iterations`) and what is wrong with it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("field `{field}`: {msg}")]
+pub struct ConfigError {
+    /// The field, as a dotted path from the configuration's root.
+    pub field: String,
+    /// What is wrong.
+    pub msg: String,
+}
+
+impl ConfigError {
+    /// An error on `field`.
+    pub fn new(field: impl Into<String>, msg: impl Into<String>) -> Self {
+        ConfigError {
+            field: field.into(),
+            msg: msg.into(),
+        }
+    }
+    /// The same error with `prefix.` in front of its field.
+    pub fn under(mut self, prefix: &str) -> Self {
+        self.field = format!("{prefix}.{}", self.field);
+        self
+    }
+}
+
+/// `v` must be finite and > 0.
+fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::new(field, format!("{v}: must be a finite number > 0")))
+    }
+}
+
+/// `v` must be finite and ≥ 0.
+fn non_negative(field: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::new(field, format!("{v}: must be a finite number ≥ 0")))
+    }
+}
+
+impl LmConfig {
+    /// Refuses settings under which the LM cannot take a step: no iteration cap (or only zeros), damping that is
+    /// not positive or not ordered `lambda_min ≤ lambda_init ≤ lambda_max`, a factor ≤ 1, negative tolerances.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.max_iterations.is_empty() {
+            return Err(ConfigError::new(
+                "max_iterations",
+                "empty: no level would iterate (one cap per level, coarse to fine, e.g. [30, 30, 30])",
+            ));
+        }
+        if self.max_iterations.iter().all(|n| *n == 0) {
+            return Err(ConfigError::new(
+                "max_iterations",
+                format!("{:?}: every cap is 0, no level would iterate", self.max_iterations),
+            ));
+        }
+        positive("lambda_init", self.lambda_init)?;
+        positive("lambda_max", self.lambda_max)?;
+        non_negative("lambda_min", self.lambda_min)?;
+        if !(self.lambda_min <= self.lambda_init && self.lambda_init <= self.lambda_max) {
+            return Err(ConfigError::new(
+                "lambda_init",
+                format!(
+                    "{} is not between lambda_min {} and lambda_max {}",
+                    self.lambda_init, self.lambda_min, self.lambda_max
+                ),
+            ));
+        }
+        if !(self.lambda_factor.is_finite() && self.lambda_factor > 1.0) {
+            return Err(ConfigError::new(
+                "lambda_factor",
+                format!("{}: must be a finite number > 1", self.lambda_factor),
+            ));
+        }
+        non_negative("step_tol_translation", self.step_tol_translation)?;
+        non_negative("step_tol_rotation", self.step_tol_rotation)?;
+        non_negative("gradient_tol", self.gradient_tol)?;
+        if !(self.coarse_step_tol_scale.is_finite() && self.coarse_step_tol_scale >= 1.0) {
+            return Err(ConfigError::new(
+                "coarse_step_tol_scale",
+                format!("{}: must be a finite number ≥ 1", self.coarse_step_tol_scale),
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl DepthConfig {
+    /// Refuses a depth term that cannot be evaluated: σ_d, the robust scale and the discontinuity bound must be
+    /// positive, the weights ≥ 0.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        positive("sigma", self.sigma)?;
+        non_negative("weight", self.weight)?;
+        non_negative("coarse_weight", self.coarse_weight)?;
+        positive("robust_scale", self.robust_scale)?;
+        positive("max_discontinuity", self.max_discontinuity)?;
+        if let Some(a) = &self.axial_noise {
+            positive("axial_noise.base", a.base)?;
+            non_negative("axial_noise.quadratic", a.quadratic)?;
+            non_negative("axial_noise.angular", a.angular)?;
+        }
+        Ok(())
+    }
+}
+
+impl MaskConfig {
+    /// Refuses masks that keep no point or compare against nonsense: opacity within 0–1, tolerances and
+    /// thresholds ≥ 0.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if !(0.0..=1.0).contains(&self.min_opacity) {
+            return Err(ConfigError::new(
+                "min_opacity",
+                format!("{}: must lie in 0–1", self.min_opacity),
+            ));
+        }
+        positive("visibility_tol", self.visibility_tol)?;
+        non_negative("occlusion_threshold", self.occlusion_threshold)?;
+        non_negative("occlusion_dilation", self.occlusion_dilation)?;
+        non_negative("silhouette_margin", self.silhouette_margin)?;
+        if let Some(m) = self.silhouette_margin_max_px {
+            non_negative("silhouette_margin_max_px", m)?;
+        }
+        if let Some(r) = self.query_mask_radius {
+            non_negative("query_mask_radius", r)?;
+        }
+        if let Some(f) = &self.feature_outliers {
+            positive("feature_outliers.threshold", f.threshold)?;
+            positive("feature_outliers.cell_px", f.cell_px)?;
+            non_negative("feature_outliers.min_fraction", f.min_fraction)?;
+        }
+        Ok(())
+    }
+}
+
+impl AlignConfig {
+    /// Refuses a configuration under which no frame could be refined, or whose numbers are not numbers, naming
+    /// the field: empty or all-zero iteration caps, non-positive damping, no pass, `finest_levels: 0`, a robust
+    /// scale ≤ 0, and the checks of [`LmConfig::validate`], [`DepthConfig::validate`], [`MaskConfig::validate`].
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.lm.validate().map_err(|e| e.under("lm"))?;
+        self.depth.validate().map_err(|e| e.under("depth"))?;
+        self.masks.validate().map_err(|e| e.under("masks"))?;
+        positive("feature_robust_scale", self.feature_robust_scale)?;
+        if !(self.feature_robust_alpha.is_finite() && self.feature_robust_alpha <= 0.0) {
+            return Err(ConfigError::new(
+                "feature_robust_alpha",
+                format!("{}: must be 0 (Cauchy) or negative", self.feature_robust_alpha),
+            ));
+        }
+        if self.passes == 0 {
+            return Err(ConfigError::new(
+                "passes",
+                "0: no render–align pass would run (1 or more)",
+            ));
+        }
+        if self.finest_levels == Some(0) {
+            return Err(ConfigError::new(
+                "finest_levels",
+                "0: no pyramid level would be optimised (null = all levels)",
+            ));
+        }
+        if let Some(p) = &self.coarse_motion_prior {
+            non_negative("coarse_motion_prior.translation", p.translation)?;
+            non_negative("coarse_motion_prior.rotation", p.rotation)?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod validate_tests {
+    use super::*;
+
+    #[test]
+    fn the_default_is_valid_and_each_untrackable_setting_is_named() {
+        AlignConfig::default().validate().unwrap();
+        let field = |f: &dyn Fn(&mut AlignConfig)| {
+            let mut c = AlignConfig::default();
+            f(&mut c);
+            c.validate().unwrap_err().field
+        };
+        assert_eq!(field(&|c| c.lm.max_iterations.clear()), "lm.max_iterations");
+        assert_eq!(field(&|c| c.lm.max_iterations = vec![0, 0]), "lm.max_iterations");
+        assert_eq!(field(&|c| c.lm.lambda_init = 0.0), "lm.lambda_init");
+        assert_eq!(field(&|c| c.lm.lambda_init = -1.0), "lm.lambda_init");
+        assert_eq!(field(&|c| c.lm.lambda_factor = 1.0), "lm.lambda_factor");
+        assert_eq!(field(&|c| c.lm.lambda_max = f64::NAN), "lm.lambda_max");
+        assert_eq!(field(&|c| c.passes = 0), "passes");
+        assert_eq!(field(&|c| c.finest_levels = Some(0)), "finest_levels");
+        assert_eq!(field(&|c| c.depth.sigma = 0.0), "depth.sigma");
+        assert_eq!(field(&|c| c.masks.min_opacity = 2.0), "masks.min_opacity");
+        assert_eq!(field(&|c| c.feature_robust_scale = -0.1), "feature_robust_scale");
+        // a cap of 0 on some levels is a choice (those levels are skipped), not an error
+        let mut c = AlignConfig::default();
+        c.lm.max_iterations = vec![0, 0, 30];
+        c.validate().unwrap();
+    }
+}

@@ -107,6 +107,11 @@ fn field_of<T: serde::de::DeserializeOwned>(path: &Path, h: &serde_json::Value, 
     serde_json::from_value(v.clone()).map_err(|e| NerfError::corrupt(path, key, e.to_string()))
 }
 
+/// A text file of the asset (a regular file: see [`blob::read_regular`]).
+fn read_text(path: &Path) -> Result<String, NerfError> {
+    String::from_utf8(blob::read_regular(path)?).map_err(|_| NerfError::corrupt(path, "file", "not UTF-8 text"))
+}
+
 fn check_version(path: &Path, found: u32) -> Result<(), NerfError> {
     if found > FORMAT_VERSION {
         return Err(NerfError::NewerVersion {
@@ -244,7 +249,7 @@ impl ObjectAsset {
     /// Reads the asset from `dir`.
     pub fn load(dir: &Path) -> Result<Self, NerfError> {
         let mpath = dir.join("manifest.json");
-        let text = std::fs::read_to_string(&mpath).map_err(|e| NerfError::io(&mpath, e))?;
+        let text = read_text(&mpath)?;
         let raw: serde_json::Value = serde_json::from_str(&text)
             .map_err(|e| NerfError::corrupt(&mpath, format!("line {}", e.line()), e.to_string()))?;
         check_version(&mpath, field_of(&mpath, &raw, "format_version")?)?;
@@ -317,7 +322,7 @@ impl ObjectAsset {
         let baked = load_baked(&dir.join("baked.bin"))?;
 
         let ppath = dir.join("points.json");
-        let text = std::fs::read_to_string(&ppath).map_err(|e| NerfError::io(&ppath, e))?;
+        let text = read_text(&ppath)?;
         let raw: serde_json::Value = serde_json::from_str(&text)
             .map_err(|e| NerfError::corrupt(&ppath, format!("line {}", e.line()), e.to_string()))?;
         check_version(&ppath, field_of(&ppath, &raw, "format_version")?)?;
@@ -329,6 +334,7 @@ impl ObjectAsset {
                 "points, normals and scores differ in length",
             ));
         }
+        check_consistent(dir, &manifest, &model, &baked, &points)?;
         Ok(ObjectAsset {
             manifest,
             model,
@@ -336,6 +342,91 @@ impl ObjectAsset {
             points,
         })
     }
+}
+
+/// The files of one asset must describe one object: the hash grid's and the baked grid's cube are the manifest's,
+/// the baked grid's resolution is the occupancy grid's and its brick size the manifest's `bake_config.brick`, the
+/// manifest's AABB lies in its cube, and the points lie in the cube. A file copied in from another asset (its cube
+/// or size differs) is refused, naming it and the field, instead of tracking with a template of the wrong object.
+fn check_consistent(
+    dir: &Path,
+    manifest: &Manifest,
+    model: &NerfModel,
+    baked: &BakedGrid,
+    points: &ObjectPoints,
+) -> Result<(), NerfError> {
+    let mpath = dir.join("manifest.json");
+    let (hpath, bpath, ppath) = (dir.join("hashgrid.bin"), dir.join("baked.bin"), dir.join("points.json"));
+    let same_cube = |a: &super::field::UnitCube| {
+        let tol = 1e-9 * manifest.cube.side.abs().max(1e-6);
+        (a.side - manifest.cube.side).abs() <= tol && (0..3).all(|d| (a.lo[d] - manifest.cube.lo[d]).abs() <= tol)
+    };
+    let cube_str = |c: &super::field::UnitCube| format!("lo {:?}, side {}", c.lo, c.side);
+    for (path, cube) in [(&hpath, &model.cube), (&bpath, &baked.cube)] {
+        if !same_cube(cube) {
+            return Err(NerfError::corrupt(
+                path,
+                "cube",
+                format!(
+                    "{} differs from {}'s cube ({}): the file of another asset?",
+                    cube_str(cube),
+                    mpath.display(),
+                    cube_str(&manifest.cube)
+                ),
+            ));
+        }
+    }
+    if baked.res != model.occ.res {
+        return Err(NerfError::corrupt(
+            &bpath,
+            "res",
+            format!(
+                "{} differs from the occupancy grid's {} in {}: the file of another asset?",
+                baked.res,
+                model.occ.res,
+                hpath.display()
+            ),
+        ));
+    }
+    if baked.brick != manifest.bake_config.brick {
+        return Err(NerfError::corrupt(
+            &bpath,
+            "brick",
+            format!(
+                "{} differs from {}'s bake_config.brick {}",
+                baked.brick,
+                mpath.display(),
+                manifest.bake_config.brick
+            ),
+        ));
+    }
+    let c = &manifest.cube;
+    let inside = |p: [f64; 3], slack: f64| (0..3).all(|d| p[d] >= c.lo[d] - slack && p[d] <= c.lo[d] + c.side + slack);
+    if !(inside(manifest.aabb_min, 1e-9) && inside(manifest.aabb_max, 1e-9)) {
+        return Err(NerfError::corrupt(
+            &mpath,
+            "aabb_min/aabb_max",
+            format!("the object's box does not lie in its cube ({})", cube_str(c)),
+        ));
+    }
+    // a point may sit a little outside the AABB (the NeRF's surface), never outside the cube
+    if let Some((i, p)) = points
+        .points
+        .iter()
+        .enumerate()
+        .find(|(_, p)| !inside(**p, 1e-4 * c.side))
+    {
+        return Err(NerfError::corrupt(
+            &ppath,
+            format!("points[{i}]"),
+            format!(
+                "{p:?} lies outside {}'s cube ({}): the points of another object?",
+                mpath.display(),
+                cube_str(c)
+            ),
+        ));
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -452,6 +543,45 @@ pub(crate) mod tests {
         let m: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(dir.path().join("manifest.json")).unwrap()).unwrap();
         assert_eq!(m["diameter_m"], json!(0.25));
+    }
+
+    #[test]
+    fn files_that_disagree_with_the_manifest_are_refused_naming_file_and_field() {
+        let base = tiny_asset();
+        let case = |f: &dyn Fn(&mut ObjectAsset)| {
+            let dir = tempfile::tempdir().unwrap();
+            let mut a = base.clone();
+            f(&mut a);
+            a.save(dir.path()).unwrap();
+            match ObjectAsset::load(dir.path()).unwrap_err() {
+                NerfError::Corrupt { path, field, .. } => {
+                    (path.file_name().unwrap().to_string_lossy().into_owned(), field)
+                }
+                e => panic!("{e}"),
+            }
+        };
+        // a baked grid of another object (another cube) under this manifest
+        assert_eq!(case(&|a| a.baked.cube.side *= 1.2), ("baked.bin".into(), "cube".into()));
+        assert_eq!(
+            case(&|a| a.baked.cube.lo[1] += 0.01),
+            ("baked.bin".into(), "cube".into())
+        );
+        assert_eq!(
+            case(&|a| a.model.cube.side *= 0.9),
+            ("hashgrid.bin".into(), "cube".into())
+        );
+        assert_eq!(
+            case(&|a| a.manifest.bake_config.brick = a.baked.brick * 2),
+            ("baked.bin".into(), "brick".into())
+        );
+        assert_eq!(
+            case(&|a| a.points.points[0] = [5.0, 0.0, 0.0]),
+            ("points.json".into(), "points[0]".into())
+        );
+        assert_eq!(
+            case(&|a| a.manifest.aabb_max[2] += 1.0),
+            ("manifest.json".into(), "aabb_min/aabb_max".into())
+        );
     }
 
     #[test]

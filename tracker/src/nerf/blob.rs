@@ -105,7 +105,7 @@ pub fn write(path: &Path, kind: &str, header: &serde_json::Value, arrays: &[&[u8
 
 /// Reads a blob of `kind` (either magic): its JSON header and arrays.
 pub fn read(path: &Path, kind: &str) -> Result<Blob, NerfError> {
-    let buf = std::fs::read(path).map_err(|e| NerfError::io(path, e))?;
+    let buf = read_regular(path)?;
     let bad = |field: &str, msg: String| NerfError::corrupt(path, field, msg);
     if buf.len() < 40 || (&buf[..8] != MAGIC && &buf[..8] != MAGIC_V1) {
         return Err(bad("magic", "not a PixTrack NeRF blob (or truncated)".into()));
@@ -154,6 +154,20 @@ pub fn read(path: &Path, kind: &str) -> Result<Blob, NerfError> {
         pos += len;
     }
     Ok(Blob { header, buf, ranges })
+}
+
+/// Reads a whole file that must be a regular file: a FIFO or a device in an asset folder would block the read.
+pub fn read_regular(path: &Path) -> Result<Vec<u8>, NerfError> {
+    if let Ok(m) = std::fs::metadata(path) {
+        if !m.is_file() {
+            return Err(NerfError::corrupt(
+                path,
+                "file",
+                "not a regular file (a folder, FIFO, socket or device)",
+            ));
+        }
+    }
+    std::fs::read(path).map_err(|e| NerfError::io(path, e))
 }
 
 #[cfg(test)]

@@ -659,8 +659,11 @@ mod tests {
         );
         // Asset round trip.
         let dir = tempfile::tempdir().unwrap();
+        let mut manifest = crate::nerf::asset::tests::manifest_for(&model, &report, diam);
+        // the manifest records the bake this grid was made with (the load checks that they agree)
+        manifest.bake_config.brick = baked.brick;
         let asset = ObjectAsset {
-            manifest: crate::nerf::asset::tests::manifest_for(&model, &report, diam),
+            manifest,
             model,
             baked,
             points: pts,
