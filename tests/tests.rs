@@ -1,5 +1,6 @@
 //! End-to-end tests of the `pixtrack` binary (one integration test binary for the whole CLI).
 
+mod bad_inputs;
 mod baselines_cli;
 mod inspect;
 mod refine_real;

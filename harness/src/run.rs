@@ -229,7 +229,8 @@ pub fn run_eval_report<M: Method>(cfg: &EvalConfig, method: &M, progress: &dyn P
             rewrite_records(&cfg.out_csv, &keep)?;
         }
     }
-    let mut writer = RecordWriter::append(&cfg.out_csv)?;
+    // opened once the first tracker exists: a method that cannot start leaves no file behind
+    let mut writer: Option<RecordWriter> = None;
     for (p, complete) in plans.iter().zip(complete) {
         if complete {
             continue;
@@ -239,6 +240,10 @@ pub fn run_eval_report<M: Method>(cfg: &EvalConfig, method: &M, progress: &dyn P
         let (points, _diameter) = method.model(&job.object)?;
         let tree = PointTree::new(&points);
         let mut tracker = method.tracker(&job.object, cfg.mode)?;
+        let writer = match &mut writer {
+            Some(w) => w,
+            None => writer.insert(RecordWriter::append(&cfg.out_csv)?),
+        };
         progress.start_track(job, p.numbers.len() as u64);
         let mut error: Option<HarnessError> = None;
         let mut without_depth = 0usize;

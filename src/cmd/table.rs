@@ -1,4 +1,6 @@
-//! `pixtrack table`: merges the per-frame CSVs of runs (or of the shards of one run) and writes the tables.
+//! `pixtrack table`: merges the per-frame CSVs of runs (or of the shards of one run) and writes the tables. The
+//! inputs are checked first ([`harness::records::read_inputs`]): the same file twice, an empty or foreign file, a
+//! torn or implausible row, or a key found twice is a one-line error naming the file and line.
 
 use anyhow::Context;
 use datasets::root::YcbRoot;
@@ -7,7 +9,9 @@ use std::path::PathBuf;
 /// Arguments of `pixtrack table`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Per-frame CSVs (frames.csv of each run or shard); rows of all of them are merged.
+    /// Per-frame CSVs (frames.csv of each run or shard, .csv or .csv.gz); rows of all of them are merged. Each
+    /// file once: a file given twice, or a row whose (method, mode, video, object, frame) is in two files, is
+    /// refused.
     #[arg(required = true)]
     pub csv: Vec<PathBuf>,
     /// Output folder: paper_table.{md,csv,tex} and details.md are written there.
@@ -60,6 +64,9 @@ pub struct Args {
 
 /// Writes the tables.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    // every input checked before any table is written: a per-frame CSV, not given twice, not empty, whole rows,
+    // plausible values, no key in two of them
+    harness::records::read_inputs(&args.csv)?;
     let frames = YcbRoot::discover(args.ycb_root.as_deref())?.model_frames()?;
     if let Some(path) = &args.clips {
         let diam = |o: &str| frames.get(o).ok().map(|x| x.bop_diameter_mm);
