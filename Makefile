@@ -16,7 +16,7 @@ APT_PKGS += libusb-1.0-0 libgl1 libegl1 libgomp1
 export PYOPENGL_PLATFORM ?= osmesa
 OBJ    ?= 006_mustard_bottle
 
-.PHONY: help setup setup-apt setup-venv build build-release test test-rust test-python demo fetch-ycb check-data
+.PHONY: help setup setup-apt setup-venv build build-release test test-rust test-python demo fetch-ycb check-data cluster-test
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | column -t -s $$'\t'
@@ -56,6 +56,12 @@ test-python:
 	@if ls render_scripts/tests/test_*.py >/dev/null 2>&1; then \
 	  $(PY) -m pytest -q -rs render_scripts/tests harness/py/tests; \
 	else echo "test-python: no Python tests yet (render_scripts/tests/test_*.py)"; fi
+
+# The sharded evaluation on a real Slurm cluster (cluster/test.sh): installs Debian's slurm-wlm and munge where
+# missing, starts a single-node cluster under a temporary folder, runs the job array, merges, compares with an
+# unsharded run, cancels a task and resubmits, compares again, and removes the cluster (about a minute).
+cluster-test: build-release ## sharded eval as a Slurm job array on a throwaway single-node cluster = the unsharded run, also after a cancelled task
+	cluster/test.sh $(RELEASE_BIN)
 
 check-data: ## say where the YCB data is, or how to get it
 	@if [ -z "$(YCB_ROOT)" ] || [ ! -d "$(YCB_ROOT)/models" ]; then \

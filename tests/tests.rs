@@ -2,6 +2,7 @@
 
 mod bad_inputs;
 mod baselines_cli;
+mod cluster;
 mod inspect;
 mod refine_real;
 mod results_cli;
