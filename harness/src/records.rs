@@ -407,6 +407,19 @@ fn read_bytes(path: &Path) -> Result<Vec<u8>> {
 
 fn read_checked(path: &Path, drop_torn: bool) -> Result<(Vec<FrameRecord>, bool)> {
     let mut bytes = read_bytes(path)?;
+    // a file that is not a per-frame CSV at all is named as such, before its ending is looked at
+    if !bytes.is_empty() {
+        let first = bytes.split(|b| *b == b'\n').next().unwrap_or_default();
+        let first = std::str::from_utf8(first)
+            .map_err(|_| io_err(path, "line 1: not a per-frame CSV (its first line is not text)"))?;
+        let cols: Vec<&str> = first.trim_end_matches('\r').split(',').collect();
+        if let Some(c) = REQUIRED_COLUMNS.iter().find(|c| !cols.contains(c)) {
+            return Err(io_err(
+                path,
+                format!("line 1: not a per-frame CSV (its header has no column `{c}`)"),
+            ));
+        }
+    }
     let mut torn = false;
     if !bytes.is_empty() && !bytes.ends_with(b"\n") {
         let keep = bytes.iter().rposition(|b| *b == b'\n').map(|i| i + 1).unwrap_or(0);

@@ -38,8 +38,17 @@ impl RunLock {
             .open(&path)
             .map_err(|e| err(&path, e))?;
         if !try_lock(&file).map_err(|e| err(&path, format!("cannot lock: {e}")))? {
+            // the holder writes its pid right after taking the lock: give it a moment
             let mut holder = String::new();
-            let _ = file.read_to_string(&mut holder);
+            for _ in 0..20 {
+                holder.clear();
+                let _ = file.rewind();
+                let _ = file.read_to_string(&mut holder);
+                if !holder.trim().is_empty() {
+                    break;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(50));
+            }
             let holder = holder.trim();
             return Err(HarnessError::Config(format!(
                 "{}: in use by another process ({}); wait for it to end, or stop it, before using this folder",
