@@ -16,7 +16,7 @@ APT_PKGS += libusb-1.0-0 libgl1 libegl1 libgomp1
 export PYOPENGL_PLATFORM ?= osmesa
 OBJ    ?= 006_mustard_bottle
 
-.PHONY: help setup setup-apt setup-venv build build-release test test-rust test-python demo fetch-ycb check-data cluster-test
+.PHONY: help setup setup-apt setup-venv build build-release test test-rust test-python demo fetch-ycb check-data cluster-test memory
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | column -t -s $$'\t'
@@ -62,6 +62,20 @@ test-python:
 # unsharded run, cancels a task and resubmits, compares again, and removes the cluster (about a minute).
 cluster-test: build-release ## sharded eval as a Slurm job array on a throwaway single-node cluster = the unsharded run, also after a cancelled task
 	cluster/test.sh $(RELEASE_BIN)
+
+# Memory over a long video (harness/py/peak_rss.py): the peak RSS of eval over MEM_FRAMES frames of a twin video
+# against its peak over the first MEM_EARLY, for pixtrack (NeRF template) in RGB-D and RGB and for hold. Renders
+# the twin frames and builds the object's NeRF asset where missing (about 10 min of rendering for 2400 frames).
+MEM_VIDEO  ?= 0049
+MEM_OBJECT ?= 004_sugar_box
+MEM_FRAMES ?= 2400
+MEM_EARLY  ?= 300
+memory: build-release setup-venv ## peak RSS of eval over a $(MEM_FRAMES)-frame twin video vs its first $(MEM_EARLY) frames -> results/memory.md
+	@[ -f work/objects/$(MEM_OBJECT)/manifest.json ] || $(MAKE) nerf OBJ=$(MEM_OBJECT)
+	$(PY) -m render_scripts.twin --video $(MEM_VIDEO) --frames 1:$(MEM_FRAMES) --out $(TWIN_OUT) $(RS_ROOT_ARG) --quiet
+	$(PY) harness/py/peak_rss.py --pixtrack $(RELEASE_BIN) --dataset $(TWIN_OUT) $(if $(YCB_ROOT),--ycb-root $(YCB_ROOT),) \
+	  --video $(MEM_VIDEO) --object $(MEM_OBJECT) --frames $(MEM_FRAMES) --early $(MEM_EARLY) --report results/memory.md \
+	  --note "Command: \`make memory\`."
 
 check-data: ## say where the YCB data is, or how to get it
 	@if [ -z "$(YCB_ROOT)" ] || [ ! -d "$(YCB_ROOT)/models" ]; then \

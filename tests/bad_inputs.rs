@@ -668,6 +668,11 @@ fn rgbd_frames_without_depth_are_warned_about_and_counted() {
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s[0]["frames_without_depth"], 2);
+    // a resumed run keeps the count of the tracks it keeps
+    ok(&m.eval(&[&HOLD_0001[..], &["--out", out.to_str().unwrap(), "--resume"]].concat()));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s[0]["frames_without_depth"], 2);
     // in RGB the depth is not used: nothing to say
     let mut rgb = HOLD_0001.to_vec();
     rgb[9] = "rgb";

@@ -1,5 +1,5 @@
-//! The per-frame CSV of a run: one row per (video, frame, object, mode), appended and flushed as each frame is
-//! scored, so a killed run loses nothing; [`read_records_for_resume`] lets `--resume` find which tracks are done.
+//! The per-frame CSV of a run: one row per (video, frame, object, mode), appended whole (one `write` per row) as
+//! each frame is scored, so a killed run loses nothing but the row it was writing; [`read_records_for_resume`] lets `--resume` find which tracks are done.
 //! [`read_records`] checks what it reads (header, field counts, values, duplicate keys, a torn last line) and
 //! [`read_inputs`] what `pixtrack table` and `merge` are given (the same file twice, an empty one, a key in two
 //! files); every error names the file and line.

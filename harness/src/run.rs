@@ -2,7 +2,8 @@
 //! sharding, streaming the frames of each track through the [`protocol`](crate::protocol), appending each
 //! scored frame to the per-frame CSV, and resuming a killed run: tracks it finished are kept, the one it was
 //! tracking is tracked again from its first frame (so a resumed run's poses equal an uninterrupted run's).
-//! RGB-D frames without a single depth measurement are warned about and counted ([`RunReport`]).
+//! RGB-D frames without a single depth measurement are warned about and counted ([`RunReport`], and per track in
+//! the CSV's folder, [`crate::depth_gaps`]).
 //!
 //! The tracking method is anything that implements [`Method`]: it builds a per-track [`TrackStep`] over
 //! [`Frame`]s. In `rgb` mode the frames reach the method without depth.
@@ -199,6 +200,15 @@ pub fn run_eval_report<M: Method>(cfg: &EvalConfig, method: &M, progress: &dyn P
         });
     }
     let mut report = RunReport::default();
+    // the RGB-D frames without depth, per track, kept beside the CSV (crate::depth_gaps): a fresh run starts with
+    // none, a resumed one keeps its finished tracks' counts, and each track tracked now writes its own at its end
+    let dir = cfg.out_csv.parent().unwrap_or(std::path::Path::new(".")).to_path_buf();
+    let mut gaps = if cfg.resume {
+        crate::depth_gaps::read(&dir)?
+    } else {
+        crate::depth_gaps::Counts::new()
+    };
+    crate::depth_gaps::write(&dir, &gaps)?;
     // resume: which tracks are complete; the rows of the others go
     let mut complete: Vec<bool> = vec![false; plans.len()];
     if cfg.resume && (!done.is_empty() || torn) {
@@ -286,11 +296,16 @@ pub fn run_eval_report<M: Method>(cfg: &EvalConfig, method: &M, progress: &dyn P
             }
         });
         progress.end_track();
+        let key = crate::depth_gaps::key(&cfg.method, cfg.mode.as_str(), &job.video, &job.object);
         if without_depth > 0 {
             report
                 .frames_without_depth
                 .insert((job.video.clone(), job.object.clone()), without_depth);
+            gaps.insert(key, without_depth);
+        } else {
+            gaps.remove(&key);
         }
+        crate::depth_gaps::write(&dir, &gaps)?;
         if let Some(e) = error.or(write_err) {
             return Err(e);
         }

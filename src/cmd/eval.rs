@@ -247,6 +247,7 @@ fn baseline_config(args: &Args) -> anyhow::Result<harness::baselines::BaselineCo
     bcfg.worker.py_path = args.baselines_py.clone();
     bcfg.assets = args.assets.clone();
     if let Some(p) = &args.baseline_config {
+        harness::records::require_regular(p)?;
         let text = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
         bcfg.options = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", p.display()))?;
     }
@@ -389,7 +390,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     args.out.display()
                 );
                 std::fs::remove_file(&cfg.out_csv).with_context(|| format!("{}", cfg.out_csv.display()))?;
-                harness::depth_gaps::write(&args.out, &Default::default())?;
             }
             Reuse::Fresh(None) => {}
         }
@@ -445,21 +445,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     };
     progress.bar.finish_and_clear();
-    // RGB-D frames without depth, per track: the tracks tracked now replace what the folder recorded for them
-    let mut depth = if cfg.resume {
-        harness::depth_gaps::read(&args.out)?
-    } else {
-        Default::default()
-    };
-    let tracked: Vec<&TrackJob> = cfg.jobs.iter().filter(|j| report.tracked.contains(j)).collect();
-    for j in tracked {
-        let k = harness::depth_gaps::key(&cfg.method, cfg.mode.as_str(), &j.video, &j.object);
-        match report.frames_without_depth.get(&(j.video.clone(), j.object.clone())) {
-            Some(n) => depth.insert(k, *n),
-            None => depth.remove(&k),
-        };
-    }
-    harness::depth_gaps::write(&args.out, &depth)?;
+    // RGB-D frames without depth, per track, as the run recorded them (those of earlier calls of a resumed run too)
+    let depth = harness::depth_gaps::read(&args.out)?;
     let records = harness::records::read_records(&cfg.out_csv)?;
     let summaries = super::merge::write_run_outputs(&args.out, &records, frames.as_ref(), &depth)?;
     eprintln!(
