@@ -16,6 +16,7 @@ import argparse
 import datetime
 import os
 import platform
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -126,7 +127,11 @@ def main():
                 f"{a.frames / peaks[a.frames][2]:.1f} | {'yes' if ok else '**no**'} |"
             )
     when = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d")
-    cmdline = " ".join(["python3", "harness/py/peak_rss.py"] + sys.argv[1:])
+    argv = sys.argv[1:]
+    if "--note" in argv:  # the note is printed after the command, not inside it
+        i = argv.index("--note")
+        argv = argv[:i] + argv[i + 2:]
+    cmdline = shlex.join(["python3", "harness/py/peak_rss.py"] + argv)
     md = [
         "# Memory over a long video",
         "",
