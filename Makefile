@@ -280,7 +280,7 @@ ablations: build-release ## each ablation vs the full method on $(ABL_OBJ), twin
 	@$(MAKE) twin TWIN_VIDEOS="$(ABL_VIDEOS)"
 	rm -rf $(RUNS)/ablations
 	@for m in rgb rgbd; do for a in full $(ABLATIONS); do \
-	  case "$$m:$$a" in rgb:depth-jacobian-off|rgb:no-occlusion|rgbd:no-motion-prior|rgbd:no-shading) continue;; esac; \
+	  case "$$m:$$a" in rgb:depth-jacobian-off|rgb:no-occlusion|rgbd:no-shading) continue;; esac; \
 	  abl=$$( [ $$a = full ] || echo --ablation $$a ); \
 	  $(PIXTRACK) eval --method pixtrack --template nerf $$abl --dataset $(TWIN_OUT) --objects $(ABL_OBJ) \
 	    --videos $(subst $(space),$(comma),$(ABL_VIDEOS)) --frames $(ABL_FRAMES) --mode $$m \
@@ -294,7 +294,7 @@ ablations-real: build-release ## each ablation vs the full method on the real cl
 	for o in $$objs; do [ -f work/objects/$$o/manifest.json ] || $(MAKE) nerf OBJ=$$o || exit 1; done; \
 	rm -rf $(RUNS)/ablations_real; \
 	for m in rgb rgbd; do for a in full $(ABLATIONS); do \
-	  case "$$m:$$a" in rgb:depth-jacobian-off|rgb:no-occlusion|rgbd:no-motion-prior|rgbd:no-shading) continue;; esac; \
+	  case "$$m:$$a" in rgb:depth-jacobian-off|rgb:no-occlusion|rgbd:no-shading) continue;; esac; \
 	  abl=$$( [ $$a = full ] || echo --ablation $$a ); \
 	  $(PIXTRACK) eval --method pixtrack --template nerf $$abl --dataset $(REAL_ROOT) --objects $$(echo $$objs | tr ' ' ,) \
 	    --videos $(subst $(space),$(comma),$(REAL_VIDEOS)) --frames $(REAL_FRAMES) --mode $$m --reloc none \
@@ -480,3 +480,7 @@ GPU_BENCH_ARGS ?=
 bench-gpu: ## the GPU path stage by stage (reference render, features, tracked frames) against the CPU -> results/gpu.md
 	$(CARGO) run --release -p gpu --example bench_gpu -- --out results/gpu.md $(GPU_BENCH_ARGS)
 # --- end gpu targets ---
+
+.PHONY: config-doc
+config-doc: build-release ## docs/configuration.md: every field of the method's configuration, its default and its doc comment
+	python3 tools/config_doc.py --pixtrack $(RELEASE_BIN)

@@ -3,9 +3,9 @@
 For every GT pose ``T_cam_obj`` of the object (every ``--every``-th frame of each video), the viewing direction in
 the object frame is ``d = −Rᵀt / |t|`` (object centre → camera). The angle from ``d`` to the nearest training
 view's direction (from ``transforms.json``, same object frame) is what the NeRF has to extrapolate: the held-out
-test views of ``render_scripts.views`` sit between the training views, so they never measure this. In the tenth
-session the cracker box in 0050 was 33–42° from every view of the default ring layout, and its NeRF's RGB error
-along the viewing ray was ten times that on the held-out views (``results/basin_notes.md``).
+test views of ``render_scripts.views`` sit between the training views, so they never measure this. Measured: the
+cracker box in 0050 is 33–42° from every view of the default ring layout, and its NeRF's RGB error along the
+viewing ray was ten times that on the held-out views (``results/basin_notes.md``).
 
     python -m render_scripts.coverage --views work/objects/003_cracker_box/views --object 003_cracker_box \\
         [--videos 0050,0054] [--every 10] [--json out.json]

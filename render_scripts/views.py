@@ -51,7 +51,7 @@ def parse_args(argv=None):
                         "(default -20,20,55)")
     p.add_argument("--up-axis", default="z", choices=["x", "y", "z", "-x", "-y", "-z"],
                    help="object-frame axis the rings are around (default z)")
-    # 512 since 14 Dec (sixth session): NeRFs trained on 512-px views track the twins better than on 256-px ones
+    # 512: NeRFs trained on 512-px views track the twins better than on 256-px ones
     # (results/basin_notes.md, "Training views at 512 px").
     p.add_argument("--width", type=int, default=512, help="image width in pixels (default 512)")
     p.add_argument("--height", type=int, default=512, help="image height in pixels (default 512)")

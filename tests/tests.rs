@@ -3,6 +3,7 @@
 mod bad_inputs;
 mod baselines_cli;
 mod cluster;
+mod config_doc;
 mod device_cli;
 mod inspect;
 mod refine_real;

@@ -134,7 +134,7 @@ pub struct PixTrackConfig {
     pub texture_downsample: u32,
     /// Feature pyramid strides of RGB tracking, coarse to fine (default `[4, 2, 1]`; `align.query_roi_margin` is
     /// raised to cover the coarsest level's support, [`roi_margin_for`]). `[8, 4, 2, 1]` widens the RGB basin on
-    /// the real frames but makes RGB *tracking* worse over 600 frames (measured on main, 14 Dec,
+    /// the real frames but makes RGB *tracking* worse over 600 frames (measured on the twins,
     /// `results/basin_notes.md`: mustard 2 → 51 relocalisations, cracker 29 → 45), so RGB keeps `[4, 2, 1]`.
     #[serde(default = "default_strides")]
     pub strides: Vec<u32>,
@@ -302,7 +302,11 @@ impl Default for PixTrackConfig {
             template: Template::Nerf,
             nerf_scale: NerfScale::default(),
             assets: PathBuf::from("work/objects"),
-            align: AlignConfig::default(),
+            // a tracked frame moves little from the previous one: the prior on the frame's motion
+            align: AlignConfig {
+                motion_prior: Some(tracker::align::config::MotionPrior::per_frame()),
+                ..AlignConfig::default()
+            },
             cache: Some(CacheConfig::default()),
             features: Features::Gradient,
             strides: default_strides(),
@@ -483,8 +487,8 @@ pub enum Ablation {
     /// as-is; the paper's central claim). No cache (the keyframes are the cache) and no compositing (the frame's
     /// pixels at the keyframe's image coordinates are not what lies behind the object there).
     StaticKeyframe,
-    /// No motion prior on the coarse levels in RGB (`AlignConfig::coarse_motion_prior = None`): they may slide
-    /// along the viewing ray, where their cost is nearly flat.
+    /// No motion prior (`AlignConfig::motion_prior = None`): what a frame does not observe (the distance along the
+    /// viewing ray in RGB, the rotation of a nearly symmetric object) is left to a flat or biased cost.
     NoMotionPrior,
     /// No shading transfer in RGB (`AlignConfig::shading = None`): the albedo template meets the frame's shading
     /// unchanged.
@@ -540,7 +544,7 @@ impl Ablation {
                 cfg.cache = None;
                 cfg.align.composite_background = false;
             }
-            Ablation::NoMotionPrior => cfg.align.coarse_motion_prior = None,
+            Ablation::NoMotionPrior => cfg.align.motion_prior = None,
             Ablation::NoShading => cfg.align.shading = None,
         }
     }
@@ -979,7 +983,7 @@ mod tests {
         }
         let mut cfg = PixTrackConfig::default();
         Ablation::NoMotionPrior.apply(&mut cfg);
-        assert!(cfg.align.coarse_motion_prior.is_none());
+        assert!(cfg.align.motion_prior.is_none());
         assert!(cfg.align.shading.is_some());
         Ablation::NoShading.apply(&mut cfg);
         assert!(cfg.align.shading.is_none());

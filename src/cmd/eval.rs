@@ -19,10 +19,10 @@ pub struct Args {
     #[arg(long, default_value = "work/twin")]
     pub dataset: PathBuf,
     /// Objects to track, comma-separated (e.g. 003_cracker_box,006_mustard_bottle).
-    #[arg(long, value_delimiter = ',', required = true)]
+    #[arg(long, value_delimiter = ',', required_unless_present = "print_method")]
     pub objects: Vec<String>,
     /// Videos, comma-separated; each object is tracked in those of them that contain it (poses/index.json).
-    #[arg(long, value_delimiter = ',', required = true)]
+    #[arg(long, value_delimiter = ',', required_unless_present = "print_method")]
     pub videos: Vec<String>,
     /// rgb (colour only) or rgbd (colour + depth).
     #[arg(long, value_enum, default_value = "rgbd")]
@@ -45,7 +45,7 @@ pub struct Args {
     #[arg(long, default_value = "work/objects")]
     pub assets: PathBuf,
     /// Ablations of the pixtrack method (repeatable): depth-jacobian-off, no-occlusion, no-cache, rgb-features,
-    /// no-robust, mesh-template, static-keyframe, no-motion-prior (RGB), no-shading (RGB). The method is recorded as `pixtrack+<ablation>…`.
+    /// no-robust, mesh-template, static-keyframe, no-motion-prior, no-shading (RGB). The method is recorded as `pixtrack+<ablation>…`.
     #[arg(long, value_delimiter = ',')]
     pub ablation: Vec<String>,
     /// Feature pyramid strides of the pixtrack method, coarse to fine, comma-separated (e.g. 8,4,2,1). Default:
@@ -57,6 +57,11 @@ pub struct Args {
     /// (fields of harness::pixtrack::PixTrackConfig; recorded in method.json).
     #[arg(long)]
     pub method_json: Option<String>,
+    /// Print the pixtrack method's configuration that the other flags give (as method.json records it) and exit,
+    /// tracking nothing: `pixtrack eval --print-method` is the default configuration
+    /// (`docs/configuration.md` lists its fields).
+    #[arg(long)]
+    pub print_method: bool,
     /// Python interpreter of the icp / pnp worker (the project's venv, made by `make setup`).
     #[arg(long, default_value = ".venv/bin/python")]
     pub python: PathBuf,
@@ -264,6 +269,10 @@ fn baseline_config(args: &Args) -> anyhow::Result<harness::baselines::BaselineCo
 
 /// Runs the evaluation.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.print_method {
+        println!("{}", serde_json::to_string_pretty(&pixtrack_config(&args)?)?);
+        return Ok(());
+    }
     for (flag, list) in [("--objects", &args.objects), ("--videos", &args.videos)] {
         if let Some(d) = list
             .iter()

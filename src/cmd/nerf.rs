@@ -49,11 +49,11 @@ struct PointsArgs {
     /// The training views folder the asset was trained on.
     #[arg(long)]
     views: PathBuf,
-    /// Number of surface points to keep. Default: the current default of `nerf train` (8000 since 14 Dec, eighth
-    /// session; 4000 from the fifth, 1500 before), so that re-pointing brings an old asset up to date.
+    /// Number of surface points to keep. Default: the current default of `nerf train` (8000; assets made with
+    /// fewer are brought up to date by re-pointing them).
     #[arg(long)]
     n_points: Option<usize>,
-    /// Lift with the NeRF's rendered depth even where the views have depth (the behaviour before 14 Dec).
+    /// Lift with the NeRF's rendered depth even where the views have depth.
     #[arg(long)]
     nerf_depth: bool,
 }
@@ -66,8 +66,8 @@ struct RebakeArgs {
     /// Fine cells per brick side (default: BakeConfig's).
     #[arg(long)]
     brick: Option<usize>,
-    /// Render the baked grid with the NeRF's training step divided by this (default: BakeConfig's, 2; grids baked
-    /// before 14 Dec, eighth session, used 1). A finer step lets rays stop nearer the front of the surface.
+    /// Render the baked grid with the NeRF's training step divided by this (default: BakeConfig's, 2; older assets
+    /// may record 1). A finer step lets rays stop nearer the front of the surface.
     #[arg(long)]
     step_divisor: Option<u32>,
 }

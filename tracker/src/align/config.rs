@@ -27,8 +27,7 @@ pub struct LmConfig {
     /// everywhere). A coarse level only has to hand the next level a start inside its basin, so it need not
     /// settle to 10 µm: at 30 (0.3 mm and 3·10⁻⁴ rad, a tenth of a stride-4 pixel at 0.8 m) the bench clips take
     /// 20–40 % fewer LM iterations (cracker RGB-D 34 → 21) with the same median ADD and jitter, and the twin
-    /// check and the real 2 cm / 5° rates of `make basin` stay within a trial or two (15 Dec, sixteenth session,
-    /// `results/basin_notes.md`).
+    /// check and the real 2 cm / 5° rates of `make basin` stay within a trial or two (`results/basin_notes.md`).
     pub coarse_step_tol_scale: f64,
     /// Stop when `max |g|` of the per-point mean cost gradient falls below this (cost units per metre/radian).
     pub gradient_tol: f64,
@@ -70,7 +69,7 @@ pub struct DepthConfig {
     /// everywhere failed 15 % of 1 cm / 3° trials; 0.1 coarse with 0.3 finest passed all of them).
     pub coarse_weight: f64,
     /// Barron scale of the normalised depth residual `r/σ_d` (dimensionless). Default 0.5 (2.5 mm at the default
-    /// σ_d, 2.5–4× the twins' calibrated sensor noise). At 1.0 (before 15 Dec, thirteenth session) a Cauchy
+    /// σ_d, 2.5–4× the twins' calibrated sensor noise). At 1.0 a Cauchy
     /// residual of 7 mm pulled hardest and one of 20 mm still more than an inlier of 2 mm, and the heavy-tailed
     /// noise of grazing surfaces moved the heavily occluded cracker of twin 0054 by 0.68° (median over its 600
     /// RGB-D frames; 0.5: 0.15°, jitter over its three tracks 0.57 → 0.27 mm, the other tracks within 0.005 mm
@@ -85,7 +84,7 @@ pub struct DepthConfig {
     /// Where `∇D` of the depth Jacobian comes from: [`DepthGradient::Query`] (the sensor depth map at `p̂`, the
     /// paper's eq. 5 as written) or [`DepthGradient::Model`] (the object's own surface there: the depth gradient of
     /// the plane through the point with the normal the reference render gives it). Default `Model`, measured
-    /// against `Query` (15 Dec notes in `results/basin_notes.md`): real 0050/000629 at 2 cm / 5° (NeRF, 30
+    /// against `Query` (`results/basin_notes.md`): real 0050/000629 at 2 cm / 5° (NeRF, 30
     /// trials) cracker / mustard / drill 97 / 100 / 87 → 100 / 100 / 100 %, at 5 cm / 10° 60 / 50 / 27 → 77 / 77 /
     /// 43 %; the 600-frame twin tracks in RGB-D lower the jitter of all five objects by 6–39 % and the cracker's
     /// relocalisations 2 → 0; on noise-free twin depth the two give the same results.
@@ -94,7 +93,7 @@ pub struct DepthConfig {
     /// surface the camera sees at incidence θ (reference render's normal against the viewing ray, at the reference
     /// pose) weighs `(σ(z, 0)/σ(z, θ))²`, so grazing surfaces, whose structured-light depth is several times
     /// noisier, count less, and a frontal one as before. `None` (default): every depth residual weighs the same.
-    /// Measured (15 Dec, ninth session; `results/basin_notes.md`, "What the RGB-D twin misses are made of"): twin
+    /// Measured (`results/basin_notes.md`, "What the RGB-D twin misses are made of"): twin
     /// RGB-D check 66 / 100 / 25 / 43 / 60 → 59 / 100 / 26 / 48 / 61 % (cracker / sugar / mustard / bleach /
     /// drill); real 0050/000629 at 2 cm / 5° 100 % either way, median ADD cracker 2.1 → 1.5 mm; 600-frame RGB-D
     /// tracks: jitter −7 to +19 %. Mixed, so a switch: `{"depth": {"axial_noise": {}}}`.
@@ -105,8 +104,8 @@ pub struct DepthConfig {
     /// by the depth alone. A template whose picture is slightly too small or too large (a NeRF's scale error)
     /// then costs the features an offset `δ` instead of a rotation. `false`: the features and the depth share the
     /// distance (the paper's eq. 2). It applies at the finest level only (on the coarse levels δ wandered off by
-    /// centimetres) and is reported as `LevelReport::feature_range_m`. Default off, measured (15 Dec, thirteenth
-    /// session, `results/basin_notes.md`): with `weight` 0.03 and `shading.with_depth` it passes the twin RGB-D check
+    /// centimetres) and is reported as `LevelReport::feature_range_m`. Default off, measured
+    /// (`results/basin_notes.md`): with `weight` 0.03 and `shading.with_depth` it passes the twin RGB-D check
     /// for the bleach (58 → 98 %) and lifts the mustard (40 → 63 %), but the 600-frame RGB-D tracks lose rotation
     /// for all five objects (bleach 0.084 → 0.132° median); at the default weight it changes little.
     pub free_feature_range: bool,
@@ -342,40 +341,38 @@ pub struct AlignConfig {
     /// Give each pyramid level its own query region, the margin scaled by its stride ([`super::roi`]): the fine
     /// levels, which cost the most, then cover much less than the coarse level's context.
     pub query_roi_per_level: bool,
-    /// A motion prior on every level but the finest: their cost gains `w_t‖t − t₀‖² + w_r‖log(R R₀ᵀ)‖²`, the
-    /// deviation of the object's pose from the pass's start `T₀` (camera frame), with `w_t` this field's
-    /// `translation` (cost per point per m²) and `w_r` its `rotation` (per rad²). The coarse levels, whose cost
-    /// along the viewing ray can be nearly flat in RGB, then cannot slide the estimate far away; the finest level
-    /// is left free, so the prior does not bias the result it converges to. Only without a depth term (RGB, or
-    /// depth switched off): depth observes the distance along the ray at every level, and with depth the prior
-    /// cost the synthetic single-pass check 95 → 90 % at the RGB-D cache thresholds. `None` = no prior. Default
-    /// [`MotionPrior::default`] (14 Dec, seventh session; `results/basin_notes.md`, "A motion prior on the coarse
-    /// levels"): over the 600-frame twin tracks in RGB the relocalisations fall 613 → 60 (cracker 4 → 0, mustard
-    /// 9 → 0, bleach 599 → 60) and ADD < 15 % averages 0.932 → 0.993, while the twin check is unchanged.
-    pub coarse_motion_prior: Option<MotionPrior>,
+    /// A motion prior ([`MotionPrior`]): the cost gains `w_t‖t − t₀‖² + w_r‖log(R R₀ᵀ)‖²`, the deviation of the
+    /// object's pose from an anchor `T₀` (camera frame). It keeps the estimate where the frame observes little —
+    /// in RGB the distance along the viewing ray, and for a nearly symmetric object (the mustard bottle) the
+    /// rotation about its axis, in RGB-D too — instead of letting a flat or biased cost move it. `None` = no prior.
+    #[serde(alias = "coarse_motion_prior")]
+    pub motion_prior: Option<MotionPrior>,
     /// Shading transfer ([`super::shading`]): each pass fits the frame's shading of the object as a function of the
     /// surface normal (first-order spherical harmonics in linear intensity, robust least squares at the pass's
     /// start pose) and multiplies the reference colour by it before the reference features are extracted, so that
     /// an albedo template meets a frame under directional light. `None`: the reference as rendered. Default
     /// [`super::shading::ShadingConfig::default`], which transfers in RGB only (`with_depth = false`). Measured
-    /// (15 Dec, twelfth session; `results/basin_notes.md`, "Shading transfer"): twin RGB check bleach 83 → 100 %,
+    /// (`results/basin_notes.md`, "Shading transfer"): twin RGB check bleach 83 → 100 %,
     /// mustard 0 → 9 % (median rotation error 0.27 → 0.09°), the boxes and the drill unchanged at 100 %; 600-frame
     /// RGB twin tracks: bleach relocalisations 50 → 6 and median ADD 2.2 → 1.8 mm, mustard 2.5 → 1.4 mm, the
     /// others within 0.06 mm; RGB tracking fps 0.97–1.12× without it (`bench-track`, interleaved).
     pub shading: Option<super::shading::ShadingConfig>,
 }
 
-/// Weights of [`AlignConfig::coarse_motion_prior`]. The defaults were set from the cost's slope, not tuned: along
-/// the viewing ray the stride-4 RGB cost of the mustard (twin 0052/52, reference at the GT) falls by about 0.003 per
-/// 10 cm (0.03 per m), so `w_t = 2` per m² outweighs it beyond ~1 cm of travel, while the lateral and fine-level
-/// curvatures (tens per m²) are barely touched; `w_r = 0.1` per rad² gives 3° about the weight of 1 cm.
+/// Weights and reach of [`AlignConfig::motion_prior`]. Along the viewing ray the stride-4 RGB cost of the mustard
+/// (twin 0052/52, reference at the GT) falls by about 0.003 per 10 cm (0.03 per m), so `w_t = 2` per m² outweighs it
+/// beyond ~1 cm of travel, while the lateral and fine-level curvatures (tens per m²) are barely touched.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MotionPrior {
-    /// `w_t`, cost per point per square metre of translation from the start.
+    /// `w_t`, cost per point per square metre of translation from the anchor.
     pub translation: f64,
-    /// `w_r`, cost per point per square radian of rotation from the start.
+    /// `w_r`, cost per point per square radian of rotation from the anchor.
     pub rotation: f64,
+    /// `true`: a prior on the frame's motion — every level, in RGB and RGB-D, anchored at the frame's start pose
+    /// (the track's prediction) in every render–align pass. `false`: only the coarse levels (every level but the
+    /// finest), only without a depth term, anchored at each pass's start; the finest level is then free of it.
+    pub all_levels: bool,
 }
 
 impl Default for MotionPrior {
@@ -383,6 +380,21 @@ impl Default for MotionPrior {
         MotionPrior {
             translation: 2.0,
             rotation: 0.1,
+            all_levels: false,
+        }
+    }
+}
+
+impl MotionPrior {
+    /// The prior on a tracked frame's motion: every level, both modes, anchored at the frame's start pose;
+    /// `w_t` = 2 per m², `w_r` = 3 per rad² (`results/real_tracker.md`, "The mustard's rotation"). The tracker's
+    /// default (`harness::pixtrack::PixTrackConfig`); [`MotionPrior::default`] is the single-frame aligner's, which
+    /// leaves the finest level free so that a refine from a perturbed start reaches the data term's optimum.
+    pub fn per_frame() -> Self {
+        MotionPrior {
+            translation: 2.0,
+            rotation: 3.0,
+            all_levels: true,
         }
     }
 }
@@ -402,7 +414,7 @@ impl Default for AlignConfig {
             query_roi_margin: Some(48),
             query_roi_slack: 8,
             query_roi_per_level: true,
-            coarse_motion_prior: Some(MotionPrior::default()),
+            motion_prior: Some(MotionPrior::default()),
             shading: Some(super::shading::ShadingConfig::default()),
         }
     }
@@ -573,9 +585,9 @@ impl AlignConfig {
                 "0: no pyramid level would be optimised (null = all levels)",
             ));
         }
-        if let Some(p) = &self.coarse_motion_prior {
-            non_negative("coarse_motion_prior.translation", p.translation)?;
-            non_negative("coarse_motion_prior.rotation", p.rotation)?;
+        if let Some(p) = &self.motion_prior {
+            non_negative("motion_prior.translation", p.translation)?;
+            non_negative("motion_prior.rotation", p.rotation)?;
         }
         Ok(())
     }

@@ -130,6 +130,14 @@ fn run_trials_on(
     out
 }
 
+/// The errors of the starts [`run_trials`] draws for `n` and `seed` (translation m, rotation rad).
+fn run_trials_start_errors(s: &Setup, n: usize, seed: u64) -> Vec<(f64, f64)> {
+    let mut rng = Rng::new(seed);
+    (0..n)
+        .map(|_| pose_distance(&perturb(&mut rng, &s.gt, 0.01, 3f64.to_radians()), &s.gt))
+        .collect()
+}
+
 fn summary(name: &str, t: &Trials, tol_t: f64, tol_r: f64) -> f64 {
     let rate = t.rate(tol_t, tol_r);
     let worst_t = t.errors.iter().map(|e| e.0).fold(0.0, f64::max);
@@ -761,23 +769,55 @@ fn bench_track_640x480() {
 
 #[test]
 fn coarse_motion_prior_keeps_rgb_convergence_and_leaves_rgbd_alone() {
-    // The prior acts on the coarse levels only, so the finest level still reaches the optimum from the usual
+    // On the coarse levels only, the prior leaves the finest level free to reach the optimum from the usual
     // starts; with a depth term it is not applied at all.
     let s = setup(None);
     let cfg = AlignConfig::default();
-    assert_eq!(cfg.coarse_motion_prior, Some(MotionPrior::default()));
+    assert_eq!(cfg.motion_prior, Some(MotionPrior::default()));
     let ext = GradientExtractor::default();
     let rgb = run_trials(&s, &ext, &cfg, false, 40, 1);
     let r_rgb = summary("RGB with the coarse motion prior", &rgb, 0.002, 0.2);
     assert!(r_rgb >= 0.95, "RGB {r_rgb}");
     let mut off = cfg.clone();
-    off.coarse_motion_prior = None;
+    off.motion_prior = None;
     let rgb_off = run_trials(&s, &ext, &off, false, 10, 3);
     let rgb_on = run_trials(&s, &ext, &cfg, false, 10, 3);
     assert_ne!(rgb_on.errors, rgb_off.errors, "the prior acts in RGB");
     let rgbd_on = run_trials(&s, &ext, &cfg, true, 10, 2);
     let rgbd_off = run_trials(&s, &ext, &off, true, 10, 2);
-    assert_eq!(rgbd_on.errors, rgbd_off.errors, "no prior with a depth term");
+    assert_eq!(rgbd_on.errors, rgbd_off.errors, "no coarse prior with a depth term");
+}
+
+#[test]
+fn the_frame_motion_prior_acts_in_both_modes_and_holds_the_start_when_heavy() {
+    // The tracker's prior covers every level and both modes; a very heavy one keeps the estimate at its start.
+    let s = setup(None);
+    let cfg = AlignConfig {
+        motion_prior: Some(MotionPrior::per_frame()),
+        ..AlignConfig::default()
+    };
+    let ext = GradientExtractor::default();
+    let mut off = cfg.clone();
+    off.motion_prior = None;
+    for depth in [false, true] {
+        let on = run_trials(&s, &ext, &cfg, depth, 6, 4);
+        let free = run_trials(&s, &ext, &off, depth, 6, 4);
+        assert_ne!(on.errors, free.errors, "the prior acts (depth {depth})");
+    }
+    let mut heavy = cfg.clone();
+    heavy.motion_prior = Some(MotionPrior {
+        translation: 1e6,
+        rotation: 1e6,
+        all_levels: true,
+    });
+    let held = run_trials(&s, &ext, &heavy, true, 6, 4);
+    let start = run_trials_start_errors(&s, 6, 4);
+    for (h, st) in held.errors.iter().zip(&start) {
+        assert!(
+            (h.0 - st.0).abs() < 1e-3 && (h.1 - st.1).abs() < 1e-3,
+            "held {h:?} vs start {st:?}"
+        );
+    }
 }
 
 #[test]

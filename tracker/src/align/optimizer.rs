@@ -215,11 +215,24 @@ pub fn feature_outlier_weights(
     (w, removed)
 }
 
-/// Aligns the prepared reference to the query frame starting from `init`.
+/// Aligns the prepared reference to the query frame starting from `init` (also the motion prior's anchor).
 pub fn align(
     prep: &PreparedReference,
     query: &QueryFrame,
     init: &Pose,
+    cfg: &AlignConfig,
+) -> Result<AlignReport, AlignError> {
+    align_anchored(prep, query, init, init, cfg)
+}
+
+/// [`align`] with the motion prior ([`AlignConfig::motion_prior`]) anchored at `anchor` instead of `init`:
+/// a later render–align pass of the same frame starts where the previous one ended, while its prior stays at the
+/// frame's predicted pose.
+pub fn align_anchored(
+    prep: &PreparedReference,
+    query: &QueryFrame,
+    init: &Pose,
+    anchor: &Pose,
     cfg: &AlignConfig,
 ) -> Result<AlignReport, AlignError> {
     let t0 = Instant::now();
@@ -272,10 +285,10 @@ pub fn align(
         // The prior is for the direction RGB cannot see (along the viewing ray); a depth term observes it.
         let has_depth = query.depth.is_some() && cfg.depth.active();
         let prior = cfg
-            .coarse_motion_prior
+            .motion_prior
             .as_ref()
-            .filter(|_| level + 1 < n_levels && !has_depth)
-            .map(|m| (init, m));
+            .filter(|m| m.all_levels || (level + 1 < n_levels && !has_depth))
+            .map(|m| (anchor, m));
         // The features' own range at the finest level only: a coarse level's features hardly see the range, and
         // there the offset wandered off by centimetres (measured in `results/basin_notes.md`).
         let finest = level + 1 == n_levels;
@@ -311,7 +324,7 @@ pub fn align(
     })
 }
 
-/// Adds the motion prior `w_t‖t − t₀‖² + w_r‖log(R R₀ᵀ)‖²` ([`AlignConfig::coarse_motion_prior`]) at `pose` to
+/// Adds the motion prior `w_t‖t − t₀‖² + w_r‖log(R R₀ᵀ)‖²` ([`AlignConfig::motion_prior`]) at `pose` to
 /// `n` (cost, and the Gauss–Newton `H`, `g` in the residuals' convention: cost = rᵀr, g = Jᵀr, H = JᵀJ), with the
 /// first-order Jacobian of the deviation under a left perturbation: `∂t/∂δ = [I | −[t]×]`, `∂ω/∂δ = [0 | I]`.
 fn add_motion_prior(n: &mut super::residuals::Normal, pose: &Pose, anchor: &Pose, prior: &MotionPrior) {
@@ -510,6 +523,7 @@ mod tests {
         let prior = MotionPrior {
             translation: 3.0,
             rotation: 0.2,
+            ..Default::default()
         };
         for _ in 0..10 {
             let anchor = Pose::from_parts(

@@ -13,7 +13,7 @@ use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
 use super::config::AlignConfig;
-use super::optimizer::{align, AlignError};
+use super::optimizer::{align_anchored, AlignError};
 use super::query::QueryFrame;
 use super::query_mask::QueryMask;
 use super::reference::{PreparedReference, ReferenceRenderer, ReferenceView, RenderError};
@@ -221,7 +221,12 @@ pub fn refine(
         prep_s += p_s;
         let q = roi_query.as_ref().map_or(query, |(_, q)| q);
         let t2 = Instant::now();
-        let rep = align(&prep, q, &pose, cfg)?;
+        // A prior over the whole pyramid is a prior on the frame's pose: every pass keeps it at the frame's start.
+        let anchor = match &cfg.motion_prior {
+            Some(m) if m.all_levels => init,
+            _ => &pose,
+        };
+        let rep = align_anchored(&prep, q, &pose, anchor, cfg)?;
         align_s += t2.elapsed().as_secs_f64();
         pose = rep.pose;
         passes.push(rep);

@@ -54,8 +54,8 @@ pub struct BakeConfig {
     /// Only cells within this many cells (Chebyshev distance) of an unoccupied cell are baked; deeper cells
     /// are inside the object, where every ray has terminated (0 = keep all).
     pub shell: usize,
-    /// The baked grid is rendered with the NeRF's training step divided by this (1 = the training step, which is
-    /// what grids baked before 14 Dec, eighth session, use). Default 2 (measured: the five YCB NeRFs' RGB error
+    /// The baked grid is rendered with the NeRF's training step divided by this (1 = the training step, which
+    /// older assets record). Default 2 (measured: the five YCB NeRFs' RGB error
     /// along the viewing ray on the twin check, e.g. the mustard's held-out views −0.28 % → −0.20 % of the
     /// distance; `results/basin_notes.md`, "Rendering the baked grid at half the training step").
     #[serde(default = "legacy_step_divisor")]
