@@ -113,6 +113,28 @@ noise-check: setup-venv ## the twin's depth noise against the real sensor's on 0
 	$(PY) -m render_scripts.twin --video 0050 --frames 629 --clean-depth --out work/twin_629 $(RS_ROOT_ARG) --quiet
 	$(PY) -m render_scripts.noise_check --real $(YCB_ROOT)/real/0050/000629-depth.png --twin work/twin_629 \
 	  --video 0050 --frame 629 $(NOISE_ARGS)
+
+# GT audit of the real clips: each clip's GT refined jointly over its frames (colour edges, depth, a smooth camera
+# path, the colour-depth registration; render_scripts/gt_refine.py), checked first on twins of the same frames with
+# known errors injected (GT_AUDIT_TWIN_VIDEOS; empty: no check) -> results/gt_audit.md; the refined GT goes to
+# $(GT_AUDIT_OUT)/<video>/NNNNNN-gt.json, never over the data.
+GT_AUDIT_VIDEOS      ?= 0001,0002,0049
+GT_AUDIT_TWIN_VIDEOS ?= 0001 0002 0049
+GT_AUDIT_FRAMES      ?= 1:20
+GT_AUDIT_OUT         ?= work/gt_refined
+GT_AUDIT_ARGS        ?=
+
+.PHONY: gt-audit
+gt-audit: setup-venv ## GT audit of the real clips $(GT_AUDIT_VIDEOS), checked first on their twins -> results/gt_audit.md, refined GT in $(GT_AUDIT_OUT)
+	@[ -n "$(YCB_ROOT)" ] || { echo "gt-audit: no YCB data (set YCB_ROOT)"; exit 1; }
+	@mkdir -p $(GT_AUDIT_OUT)
+	@for v in $(GT_AUDIT_TWIN_VIDEOS); do \
+	  $(PY) -m render_scripts.gt_refine twin-check --video $$v --frames $(GT_AUDIT_FRAMES) --twin $(GT_AUDIT_OUT)/twin \
+	    --json $(GT_AUDIT_OUT)/twin_check_$$v.json $(RS_ROOT_ARG) $(GT_AUDIT_ARGS); rc=$$?; [ $$rc -le 1 ] || exit $$rc; \
+	done
+	$(PY) -m render_scripts.gt_refine refine --data $(YCB_ROOT)/data --videos $(GT_AUDIT_VIDEOS) \
+	  --frames $(GT_AUDIT_FRAMES) --out $(GT_AUDIT_OUT) --report results/gt_audit.md --command "make gt-audit" \
+	  $(foreach v,$(GT_AUDIT_TWIN_VIDEOS),--twin-check $(GT_AUDIT_OUT)/twin_check_$(v).json) $(RS_ROOT_ARG) $(GT_AUDIT_ARGS)
 # --- end render_scripts targets ---
 
 # --- nerf targets ---

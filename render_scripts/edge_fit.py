@@ -54,12 +54,28 @@ def parse_args(argv=None):
     return p.parse_args(argv)
 
 
+def smoothed(img: np.ndarray) -> np.ndarray:
+    """``img`` Gaussian-smoothed (5x5, sigma 1 px), as edges are found on it."""
+    import cv2
+    return cv2.GaussianBlur(img, (5, 5), 1.0)
+
+
+def smoothed_grey(img: np.ndarray) -> np.ndarray:
+    """The 8-bit grey image of the colour image ``img``, smoothed by :func:`smoothed`."""
+    import cv2
+    return smoothed(cv2.cvtColor(img, cv2.COLOR_RGB2GRAY))
+
+
+def canny_edges(img: np.ndarray, canny: tuple[int, int]) -> np.ndarray:
+    """Boolean map of the Canny edges (L2 gradient, thresholds ``canny``) of the colour image ``img``."""
+    import cv2
+    return cv2.Canny(smoothed_grey(img), canny[0], canny[1], L2gradient=True) > 0
+
+
 def edge_distance(img: np.ndarray, canny: tuple[int, int]) -> np.ndarray:
     """Distance (px) from every pixel to the nearest Canny edge pixel of the colour image ``img``."""
     import cv2
-    grey = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
-    grey = cv2.GaussianBlur(grey, (5, 5), 1.0)
-    edges = cv2.Canny(grey, canny[0], canny[1], L2gradient=True) > 0
+    edges = canny_edges(img, canny)
     return cv2.distanceTransform((~edges).astype(np.uint8), cv2.DIST_L2, 5)
 
 

@@ -188,6 +188,13 @@ def quantise(depth_m: np.ndarray, step_m: float) -> np.ndarray:
     return (np.round(depth_m.astype(np.float64) / step_m) * step_m).astype(np.float32)
 
 
+def axial_sigma(model: SensorModel, z: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """The model's axial noise sigma_z (m) at z-depth ``z`` (m) and incidence angle ``theta`` (rad, < pi/2)."""
+    dz = np.maximum(z, 1e-3)
+    return model.sigma_scale * (model.sigma0_m + model.sigma_quad_m * (dz - model.sigma_z0_m) ** 2
+                                + model.sigma_angle_m / np.sqrt(dz) * theta ** 2 / (np.pi / 2 - theta) ** 2)
+
+
 def noisy_depth(depth: np.ndarray, K: np.ndarray, rng: np.random.Generator,
                 model: SensorModel = SensorModel(), normals: np.ndarray | None = None) -> np.ndarray:
     """Apply the depth model above; returns float32 metres, quantised to ``model.quant_m``."""
@@ -200,9 +207,7 @@ def noisy_depth(depth: np.ndarray, K: np.ndarray, rng: np.random.Generator,
     theta = np.minimum(incidence_angle(d, K, normals), np.float32(np.deg2rad(89.0)))
     if normals is None:
         theta[edge] = 0.0  # normals from depth are meaningless across a jump; the edge rule applies
-    dz = np.maximum(d, 1e-3)
-    sigma = model.sigma_scale * (model.sigma0_m + model.sigma_quad_m * (dz - model.sigma_z0_m) ** 2
-                                 + model.sigma_angle_m / np.sqrt(dz) * theta ** 2 / (np.pi / 2 - theta) ** 2)
+    sigma = axial_sigma(model, d, theta)
     h, w = d.shape
     n = correlated_noise(rng, h, w, int(model.noise_block))
     out = d + sigma.astype(np.float32) * n

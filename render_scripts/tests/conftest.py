@@ -59,9 +59,16 @@ def quad_mesh(corners, uv=None, texture=None, color=(0.8, 0.8, 0.8)) -> ycb.Obje
     return ycb.ObjectMesh("quad", verts, faces, normals, uv=uvv, texture=texture, color=color)
 
 
+def missing_data(message: str):
+    """Skip a test whose data is missing; with ``CI=true`` in the environment, fail it instead."""
+    if os.environ.get("CI", "").lower() == "true":
+        pytest.fail(f"{message} (CI=true: missing data fails)")
+    pytest.skip(message)
+
+
 @pytest.fixture(scope="session")
 def ycb_root():
     try:
         return ycb.find_ycb_root()
     except ycb.DataError as e:
-        pytest.skip(f"YCB data missing: {e}")
+        missing_data(f"YCB data missing: {e}")
