@@ -35,8 +35,8 @@ them handled) at the current poses every outer iteration, and model points are t
   every object;
 * *depth*: interior pixels of each visible mask (eroded 3 px, every ``--depth-stride`` px) as model points with
   their rendered normals; residual = point-to-plane distance to the sensor's point at the pixel the model point
-  projects to; sigma = ``--sigma-depth-mm`` added in quadrature to the twin's sensor model
-  (:func:`sensor.axial_sigma`) seen along the normal;
+  projects to; sigma = ``--sigma-depth-mm`` (2 mm: what the scan's shape and the sensor's slow errors add, which
+  the twin lacks) added in quadrature to the twin's sensor model (:func:`sensor.axial_sigma`) along the normal;
 * *priors*: the camera path's smoothness (second difference of the camera centres, ``--smooth-mm``, and of the
   frame-to-frame rotations, ``--smooth-deg``) and weak priors holding every correction, the scale and the roll
   near their start (they bind only where nothing is observed, e.g. a can's turn about its axis).
@@ -217,9 +217,10 @@ class Settings:
     """Weights and schedule of the refinement (sigmas are what one residual of the term is worth)."""
     sigma_outline_px: float = 1.0    # object outline vs colour edges
     sigma_texture_px: float = 0.5    # the model's interior (texture, crease) edges vs colour edges
-    sigma_depth_edge_px: float = 1.0  # object outline vs the sensor depth's occluding edges
-    sigma_depth_mm: float = 1.0      # point-to-plane floor, added (in quadrature) to the sensor model's noise
-    robust: str = "tukey"            # loss of the edge terms once fine: tukey (3 sigma: an outlier has no weight) or huber
+    sigma_depth_edge_px: float = 1.5  # object outline vs the sensor depth's occluding edges
+    depth_edge_trunc_px: float = 4.0  # their truncation never below this (a real sensor's edges are a px or two off)
+    sigma_depth_mm: float = 2.0      # point-to-plane floor (scan, sensor bias); in quadrature with the sensor noise
+    robust: str = "tukey"            # edge loss once fine: tukey (3 sigma: an outlier has no weight) or huber
     texture_from: int = 3            # outer iterations before the interior edges join (they need a near pose)
     fine_from: int = 5               # outer iterations before the edge terms' loss becomes ``robust``
     smooth_mm: float = 2.0           # sigma of the camera centre's second difference
@@ -461,11 +462,12 @@ class Problem:
                 # surface inside is not grazing: a depth sensor loses grazing surfaces, so a curved object's
                 # depth outline lies inside its true one
                 ok, e, ddir, dist, _ = self.depth_edges[f].associate(u)
-                ok &= (dist <= trunc) & (np.sum(ddir * n2, 1) > 0.5) & (Z[:, 2] > 0.05)
+                trunc_d = max(trunc, s.depth_edge_trunc_px)
+                ok &= (dist <= trunc_d) & (np.sum(ddir * n2, 1) > 0.5) & (Z[:, 2] > 0.05)
                 ok, lost = ok & firm[0], int((firm[0] & ~ok).sum())
                 r = np.sum(n2[ok] * (u[ok] - e[ok]), 1)
                 blocks("depth_edge", f, o, ok, r, s.sigma_depth_edge_px, np.einsum("nk,nkj->nj", n2, D), J, None,
-                       np.full(lost, trunc / s.sigma_depth_edge_px))
+                       np.full(lost, trunc_d / s.sigma_depth_edge_px))
         if s.sigma_depth_mm >= 1e3:
             return out
         h, w = self.clip.shape
@@ -498,7 +500,7 @@ class Problem:
         stats = {}
         tukey = fine and self.s.robust == "tukey"
         for term, blks in self.residuals(st, sm, trunc, gate_m, texture).items():
-            loss = _tukey if (tukey and term != "depth") else _huber
+            loss = _tukey if (tukey and term in ("outline", "texture")) else _huber
             n, n_lost, absr = 0, 0, []
             for f, o, r, sigma, Jloc, with_off, lost in blks:
                 sn = r / sigma
@@ -673,7 +675,8 @@ def refine_clip(clip: Clip, meshes, settings: Settings, init_T: np.ndarray | Non
         st, hist = prob.solve(st, log, on_iter)
     finally:
         prob.close()
-    return st, {"history": hist, "static_residual_mm": res_t, "static_residual_deg": res_r, "start_offset_px": start_off,
+    return st, {"history": hist, "static_residual_mm": res_t, "static_residual_deg": res_r,
+                "start_offset_px": start_off,
                 "start": State.from_poses(C, W, (0.0, 0.0)), "seconds": time.time() - t0}
 
 
@@ -736,7 +739,7 @@ def parse_args(argv=None):
         q.add_argument("--sigma-depth-edge-px", type=float,
                        help="sigma of an outline point vs the depth's occluding edges (1 px; 1000 or more: off)")
         q.add_argument("--sigma-depth-mm", type=float,
-                       help="floor of the point-to-plane sigma, added to the sensor model's noise (1 mm)")
+                       help="floor of the point-to-plane sigma, added to the sensor model's noise (2 mm)")
         q.add_argument("--max-texture", type=int, default=1024,
                        help="object textures downscaled to at most this a side for the interior edges (default 1024)")
         q.add_argument("--smooth-mm", type=float, help="sigma of the camera centre's second difference (default 2 mm)")

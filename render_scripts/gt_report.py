@@ -79,7 +79,7 @@ def pose_change(Ta: np.ndarray, Tb: np.ndarray, centre: np.ndarray):
 
 
 def summarise(clip: Clip, meshes, root: Path, st: State, info: dict, settings: Settings) -> dict:
-    """Corrections and fit measures, original vs refined, of one refined clip."""
+    """Corrections and fit measures, original vs refined, of one refined clip (what ``refine.json`` holds)."""
     T_ref = st.T_cam_obj()
     start = info["start"]
     maps = [EdgeMap(c, settings.canny) for c in clip.color]
@@ -93,14 +93,19 @@ def summarise(clip: Clip, meshes, root: Path, st: State, info: dict, settings: S
         ax = symmetry_axis(meshes[o].vertices, pts)
         ch = np.array([pose_change(clip.T[k, o], T_ref[k, o], c) for k in range(len(clip.frames))])
         Rw = st.Rw[o] @ start.Rw[o].T
+        w = log_so3(Rw)
         objs[name] = {
             "world_rotation_correction_deg": rot_deg(Rw),
-            "world_rotation_correction_axis_cam1": (log_so3(Rw) / max(np.linalg.norm(log_so3(Rw)), 1e-12)).tolist(),
+            "world_rotation_correction_axis_cam1": (w / max(np.linalg.norm(w), 1e-12)).tolist(),
             "world_translation_correction_mm_cam1": (1000 * (st.Rw[o] @ c + st.tw[o] - start.Rw[o] @ c
                                                              - start.tw[o])).tolist(),
-            "T_cam_obj_change_deg_median": float(np.median(ch[:, 0])), "T_cam_obj_change_deg_max": float(ch[:, 0].max()),
-            "T_cam_obj_change_mm_median": float(np.median(ch[:, 1])), "T_cam_obj_change_mm_max": float(ch[:, 1].max()),
+            "T_cam_obj_change_deg_median": float(np.median(ch[:, 0])),
+            "T_cam_obj_change_deg_max": float(ch[:, 0].max()),
+            "T_cam_obj_change_mm_median": float(np.median(ch[:, 1])),
+            "T_cam_obj_change_mm_max": float(ch[:, 1].max()),
             "symmetric_axis": None if ax is None else ax.tolist(),
+            "world_axis_tilt_deg": None if ax is None else float(np.degrees(np.arccos(np.clip(
+                (st.Rw[o] @ ax) @ (start.Rw[o] @ ax), -1, 1)))),
             "before": before[name], "offset_only": offset_only[name], "after": after[name]}
     cams = []
     for k in range(len(clip.frames)):
@@ -109,22 +114,28 @@ def summarise(clip: Clip, meshes, root: Path, st: State, info: dict, settings: S
                      "translation_mm": float(1000 * np.linalg.norm(D[:3, 3]))})
 
     def accel(Cw):
+        if len(Cw) < 3:
+            return None
         cen = np.array([-C[:3, :3].T @ C[:3, 3] for C in Cw])
-        return 1000 * np.linalg.norm(cen[2:] - 2 * cen[1:-1] + cen[:-2], axis=1) if len(cen) > 2 else np.zeros(0)
-    per_frame_off = per_frame_offsets(clip, meshes, T_ref, st.reg, settings, maps)
+        return float(np.median(1000 * np.linalg.norm(cen[2:] - 2 * cen[1:-1] + cen[:-2], axis=1)))
+    per_frame = per_frame_offsets(clip, meshes, T_ref, st.reg, settings, maps)
     return {"video": clip.video, "source": clip.source, "frames": clip.frames, "objects": objs,
             "colour_registration": {"offset_px": st.off.tolist(), "scale": float(st.reg[2]),
-                                    "roll_deg": float(np.degrees(st.reg[3]))},
-            "per_frame_offset_px": per_frame_off, "cameras": cams,
-            "camera_accel_mm_median": {"original": float(np.median(accel(start.T_cam_world()))) if len(clip.frames) > 2 else None,
-                                       "refined": float(np.median(accel(st.T_cam_world()))) if len(clip.frames) > 2 else None},
-            "start_offset_px": info["start_offset_px"], "static_residual_mm": info["static_residual_mm"], "static_residual_deg": info["static_residual_deg"],
-            "iterations": info["history"], "seconds": info["seconds"], "settings": settings.as_dict()}
+                                    "roll_deg": float(np.degrees(st.reg[3])),
+                                    "mean_shift_at_objects_px": np.mean([p["shift_at_objects_px"] for p in per_frame],
+                                                                        0).tolist()},
+            "per_frame_offset_px": [p["offset_px"] for p in per_frame], "cameras": cams,
+            "camera_accel_mm_median": {"original": accel(start.T_cam_world()), "refined": accel(st.T_cam_world())},
+            "start_offset_px": info["start_offset_px"], "static_residual_mm": info["static_residual_mm"],
+            "static_residual_deg": info["static_residual_deg"], "iterations": info["history"],
+            "seconds": info["seconds"], "settings": settings.as_dict()}
 
 
 def per_frame_offsets(clip: Clip, meshes, T: np.ndarray, reg, settings: Settings, edge_maps=None) -> list:
-    """The colour offset fitted on each frame alone, with the poses held at ``T`` and the scale and roll at ``reg``
-    (outline points, 3 px truncation, Tukey): how constant the registration is within the clip."""
+    """Per frame: ``offset_px``, the colour offset fitted on the frame alone with the poses held at ``T`` and the
+    scale and roll at ``reg`` (outline points, 3 px truncation, Tukey): how constant the registration is within the
+    clip; and ``shift_at_objects_px``, the mean over the objects' outline points of colour pixel - GT pixel under
+    ``reg`` (the registration as one image shift where the objects are)."""
     K = clip.K
     r = SceneRenderer(meshes, clip.shape[1], clip.shape[0])
     contours = [MeshContour(m.vertices, m.faces) for m in meshes]
@@ -140,6 +151,7 @@ def per_frame_offsets(clip: Clip, meshes, T: np.ndarray, reg, settings: Settings
                 ns.append(n2)
             Z, n = np.concatenate(Zs), np.concatenate(ns)
             rg = np.asarray(reg, float).copy()
+            shift = (colour_project(K, Z, rg)[0] - colour_project(K, Z, np.zeros(4))[0]).mean(0)
             for _ in range(6):
                 uc = colour_project(K, Z, rg)[0]
                 ok, e, g, dist, _ = em.associate(uc)
@@ -148,7 +160,7 @@ def per_frame_offsets(clip: Clip, meshes, T: np.ndarray, reg, settings: Settings
                 w, _ = _tukey(rr / settings.sigma_outline_px)
                 A = (g[ok] * w[:, None]).T @ g[ok]
                 rg[:2] -= np.linalg.solve(A + 1e-9 * np.eye(2), (g[ok] * w[:, None]).T @ rr)
-            out.append(rg[:2].tolist())
+            out.append({"offset_px": rg[:2].tolist(), "shift_at_objects_px": shift.tolist()})
     finally:
         r.close()
     return out
@@ -189,13 +201,14 @@ def write_report(path: Path, summaries: list, command: str, twin_checks: list | 
               "|---|---|---|---|---|---|---|---|---|"]
         for c in twin_checks:
             inj, rg, b = c["injected"], c["registration_found"], c.get("bounds_mm_deg_px", [1.0, 0.3, 0.5])
-            bw = max(v["trans_mm_max"] for v in c["before"].values()), max(v["rot_deg_max"] for v in c["before"].values())
+            bw = [max(v[k] for v in c["before"].values()) for k in ("trans_mm_max", "rot_deg_max")]
             aw = [max(v[k] for v in c["after"].values()) for k in ("trans_mm_max", "rot_deg_max", "prj_px_max")]
             L.append(f"| {c['video']} | {c['frames'][0]}–{c['frames'][-1]} | ({inj['offset_px'][0]:+.1f}, "
                      f"{inj['offset_px'][1]:+.1f}); {inj['object_rot_deg']:g} deg, {inj['object_trans_mm']:g} mm; "
                      f"{inj['frame_deg']:g} deg, {inj['frame_mm']:g} mm | {bw[0]:.1f} / {bw[1]:.2f} | "
-                     f"{aw[0]:.2f} / {aw[1]:.2f} / {aw[2]:.2f} | ({rg['offset_px'][0]:+.2f}, {rg['offset_px'][1]:+.2f}) "
-                     f"({c['offset_error_px']:.2f}) | {100 * rg['scale']:+.3f}, {rg['roll_deg']:+.3f} | "
+                     f"{aw[0]:.2f} / {aw[1]:.2f} / {aw[2]:.2f} | ({rg['offset_px'][0]:+.2f}, "
+                     f"{rg['offset_px'][1]:+.2f}) ({c['offset_error_px']:.2f}) | {100 * rg['scale']:+.3f}, "
+                     f"{rg['roll_deg']:+.3f} | "
                      f"{b[0]:g} mm, {b[1]:g} deg, {b[2]:g} px | {'pass' if c.get('pass') else 'FAIL'} |")
         L += ["", "Per object (max over the frames, left after refinement):", "",
               "| video | object | mm | deg | PRJ px |", "|---|---|---|---|---|"]
@@ -210,9 +223,10 @@ def write_report(path: Path, summaries: list, command: str, twin_checks: list | 
           "depth / GT camera. *Start*: the integer shift that best puts the original GT's outlines on the colour "
           "edges (the search that starts the refinement). Per-frame offsets: the offset refitted on each frame "
           "alone with everything else held.", "",
-          "| video | frames | start shift px | offset (du, dv) px | scale % | roll deg | per-frame offsets: du, dv "
-          "range | camera accel. median, original → refined (mm/frame²) | run time |",
-          "|---|---|---|---|---|---|---|---|---|"]
+          "| video | frames | start shift px | offset (du, dv) px | scale % | roll deg | "
+          "mean shift at the objects px | per-frame offsets: du, dv range | "
+          "camera accel. median, original → refined (mm/frame²) | run time |",
+          "|---|---|---|---|---|---|---|---|---|---|"]
     for s in summaries:
         pf = np.array(s["per_frame_offset_px"])
         acc = s["camera_accel_mm_median"]
@@ -220,26 +234,31 @@ def write_report(path: Path, summaries: list, command: str, twin_checks: list | 
         so = s.get("start_offset_px", [0, 0])
         L.append(f"| {s['video']} | {s['frames'][0]}–{s['frames'][-1]} | ({so[0]:+.0f}, {so[1]:+.0f}) | "
                  f"({rg['offset_px'][0]:+.2f}, {rg['offset_px'][1]:+.2f}) | {100 * rg['scale']:+.2f} | "
-                 f"{rg['roll_deg']:+.2f} | {pf[:, 0].min():+.2f}…{pf[:, 0].max():+.2f}, "
+                 f"{rg['roll_deg']:+.2f} | ({rg['mean_shift_at_objects_px'][0]:+.2f}, "
+                 f"{rg['mean_shift_at_objects_px'][1]:+.2f}) | {pf[:, 0].min():+.2f}…{pf[:, 0].max():+.2f}, "
                  f"{pf[:, 1].min():+.2f}…{pf[:, 1].max():+.2f} | {_f(acc['original'])} → {_f(acc['refined'])} | "
                  f"{s['seconds']:.0f} s |")
     L += ["", "## Per object: correction and fit, original → refined", "",
           "Correction of the object's world pose (world = the first frame's camera): rotation (deg) and "
           "translation of its centre (mm; x right, y down, z forward); and the change of `T_cam_obj` over the "
-          "frames (median / max), cameras included. Edge fit: before → registration only → after; depth fit: "
-          "before → after.", "",
+          "frames (median / max), cameras included. A shape symmetric about an axis (*symmetric*) shows its axis's "
+          "turn too: its turn about the axis is seen only through its print. Edge fit: before → registration only "
+          "→ after; depth fit: before → after.", "",
           "| video | object | world rotation deg | world translation mm (x, y, z) | T_cam_obj change deg med / max | "
           "mm med / max | edge mean px | edge median px | depth median mm |", "|---|---|---|---|---|---|---|---|---|"]
     for s in summaries:
         for name, o in s["objects"].items():
             t = o["world_translation_correction_mm_cam1"]
             b, x, a = o["before"], o["offset_only"], o["after"]
-            sym = " (symmetric: its turn about the axis is not observed by shape)" if o["symmetric_axis"] else ""
-            L.append(f"| {s['video']} | {name}{sym} | {o['world_rotation_correction_deg']:.2f} | "
+            rot = f"{o['world_rotation_correction_deg']:.2f}"
+            if o["symmetric_axis"] is not None:
+                rot += f" (axis {o['world_axis_tilt_deg']:.2f})"
+            L.append(f"| {s['video']} | {name}{' (symmetric)' if o['symmetric_axis'] is not None else ''} | {rot} | "
                      f"{np.linalg.norm(t):.1f} ({t[0]:+.1f}, {t[1]:+.1f}, {t[2]:+.1f}) | "
                      f"{o['T_cam_obj_change_deg_median']:.2f} / {o['T_cam_obj_change_deg_max']:.2f} | "
                      f"{o['T_cam_obj_change_mm_median']:.1f} / {o['T_cam_obj_change_mm_max']:.1f} | "
-                     f"{_f(b['edge_mean_trunc_px'])} → {_f(x['edge_mean_trunc_px'])} → {_f(a['edge_mean_trunc_px'])} | "
+                     f"{_f(b['edge_mean_trunc_px'])} → {_f(x['edge_mean_trunc_px'])} → "
+                     f"{_f(a['edge_mean_trunc_px'])} | "
                      f"{_f(b['edge_median_px'])} → {_f(x['edge_median_px'])} → {_f(a['edge_median_px'])} | "
                      f"{_f(b['depth_median_mm'])} → {_f(a['depth_median_mm'])} |")
     L += ["", "## Per-frame camera corrections", "",
@@ -302,7 +321,8 @@ def pose_errors(clip: Clip, meshes, root: Path, T_true: np.ndarray, T_est: np.nd
             else:
                 rs.append(float(np.degrees(np.arccos(np.clip((A[:3, :3] @ ax) @ (B[:3, :3] @ ax), -1, 1)))))
                 prj.append(float(cKDTree(ua).query(ub)[0].mean()))
-        out[name] = {"symmetric": ax is not None, "trans_mm_max": float(max(ts)), "trans_mm_median": float(np.median(ts)),
+        out[name] = {"symmetric": ax is not None, "trans_mm_max": float(max(ts)),
+                     "trans_mm_median": float(np.median(ts)),
                      "rot_deg_max": float(max(rs)), "rot_deg_median": float(np.median(rs)),
                      "prj_px_max": float(max(prj)), "prj_px_median": float(np.median(prj))}
     return out
