@@ -166,8 +166,12 @@ def per_frame_offsets(clip: Clip, meshes, T: np.ndarray, reg, settings: Settings
     return out
 
 
-def _f(v, p=2, sign=False):
-    return "–" if v is None else (f"{v:+.{p}f}" if sign else f"{v:.{p}f}")
+def _f(v, p=2):
+    return "–" if v is None else f"{v:.{p}f}"
+
+
+def _pct(v):
+    return "–" if v is None else f"{100 * v:.0f} %"
 
 
 def write_report(path: Path, summaries: list, command: str, twin_checks: list | None = None) -> None:
@@ -197,8 +201,8 @@ def write_report(path: Path, summaries: list, command: str, twin_checks: list | 
               "(deg; for a shape symmetric about an axis, the axis's direction) and of PRJ (px), and the offset's "
               "error; scale and roll are 0 in truth.", "",
               "| video | frames | injected: offset px; objects; cameras per axis | start: mm / deg | left: mm / deg / "
-              "PRJ px | offset found (error) px | scale %, roll deg found | bounds | result |",
-              "|---|---|---|---|---|---|---|---|---|"]
+              "PRJ px | offset found (error) px | scale %, roll deg found | depth edges matched | bounds | result |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
         for c in twin_checks:
             inj, rg, b = c["injected"], c["registration_found"], c.get("bounds_mm_deg_px", [1.0, 0.3, 0.5])
             bw = [max(v[k] for v in c["before"].values()) for k in ("trans_mm_max", "rot_deg_max")]
@@ -208,7 +212,7 @@ def write_report(path: Path, summaries: list, command: str, twin_checks: list | 
                      f"{inj['frame_deg']:g} deg, {inj['frame_mm']:g} mm | {bw[0]:.1f} / {bw[1]:.2f} | "
                      f"{aw[0]:.2f} / {aw[1]:.2f} / {aw[2]:.2f} | ({rg['offset_px'][0]:+.2f}, "
                      f"{rg['offset_px'][1]:+.2f}) ({c['offset_error_px']:.2f}) | {100 * rg['scale']:+.3f}, "
-                     f"{rg['roll_deg']:+.3f} | "
+                     f"{rg['roll_deg']:+.3f} | {_pct(c.get('depth_edges_matched'))} | "
                      f"{b[0]:g} mm, {b[1]:g} deg, {b[2]:g} px | {'pass' if c.get('pass') else 'FAIL'} |")
         L += ["", "Per object (max over the frames, left after refinement):", "",
               "| video | object | mm | deg | PRJ px |", "|---|---|---|---|---|"]
@@ -220,24 +224,29 @@ def write_report(path: Path, summaries: list, command: str, twin_checks: list | 
     L += ["## Colour-depth registration of the real clips", "",
           "Offset = where the colour image shows what the depth / GT camera sees at its principal point (colour "
           "pixel = GT pixel + offset near the image centre); scale and roll of the colour camera against the "
-          "depth / GT camera. *Start*: the integer shift that best puts the original GT's outlines on the colour "
-          "edges (the search that starts the refinement). Per-frame offsets: the offset refitted on each frame "
-          "alone with everything else held.", "",
+          "depth / GT camera; *mean shift at the objects* = the registration as one image shift where the objects "
+          "are. *Start*: the integer shift that best puts the original GT's outlines on the colour edges (the "
+          "search that starts the refinement). Per-frame offsets: the offset refitted on each frame alone with "
+          "everything else held. What tells the offset apart from a common sideways shift of every object is the "
+          "depth image: its occluding edges, and surfaces seen at a slant; *depth edges matched* is the share of "
+          "the outline points (those on surfaces not seen edge-on) that found a sensor depth edge in the last "
+          "iteration.", "",
           "| video | frames | start shift px | offset (du, dv) px | scale % | roll deg | "
-          "mean shift at the objects px | per-frame offsets: du, dv range | "
+          "mean shift at the objects px | per-frame offsets: du, dv range | depth edges matched | "
           "camera accel. median, original → refined (mm/frame²) | run time |",
-          "|---|---|---|---|---|---|---|---|---|---|"]
+          "|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in summaries:
         pf = np.array(s["per_frame_offset_px"])
         acc = s["camera_accel_mm_median"]
         rg = s["colour_registration"]
         so = s.get("start_offset_px", [0, 0])
+        de = s["iterations"][-1]["terms"].get("depth_edge", {}).get("associated") if s["iterations"] else None
         L.append(f"| {s['video']} | {s['frames'][0]}–{s['frames'][-1]} | ({so[0]:+.0f}, {so[1]:+.0f}) | "
                  f"({rg['offset_px'][0]:+.2f}, {rg['offset_px'][1]:+.2f}) | {100 * rg['scale']:+.2f} | "
                  f"{rg['roll_deg']:+.2f} | ({rg['mean_shift_at_objects_px'][0]:+.2f}, "
                  f"{rg['mean_shift_at_objects_px'][1]:+.2f}) | {pf[:, 0].min():+.2f}…{pf[:, 0].max():+.2f}, "
-                 f"{pf[:, 1].min():+.2f}…{pf[:, 1].max():+.2f} | {_f(acc['original'])} → {_f(acc['refined'])} | "
-                 f"{s['seconds']:.0f} s |")
+                 f"{pf[:, 1].min():+.2f}…{pf[:, 1].max():+.2f} | {_pct(de)} | "
+                 f"{_f(acc['original'])} → {_f(acc['refined'])} | {s['seconds']:.0f} s |")
     L += ["", "## Per object: correction and fit, original → refined", "",
           "Correction of the object's world pose (world = the first frame's camera): rotation (deg) and "
           "translation of its centre (mm; x right, y down, z forward); and the change of `T_cam_obj` over the "
@@ -352,4 +361,5 @@ def twin_check(root: Path, video: str, frames: str, twin_dir: Path, offset=(-3.4
             "registration_found": {"offset_px": st.off.tolist(), "scale": float(st.reg[2]),
                                    "roll_deg": float(np.degrees(st.reg[3]))},
             "offset_error_px": float(np.linalg.norm(st.off - np.asarray(offset))),
-            "before": before, "after": after, "seconds": info["seconds"], "iterations": len(info["history"])}
+            "before": before, "after": after, "seconds": info["seconds"], "iterations": len(info["history"]),
+            "depth_edges_matched": info["history"][-1]["terms"].get("depth_edge", {}).get("associated")}
