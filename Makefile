@@ -16,7 +16,7 @@ APT_PKGS += libusb-1.0-0 libgl1 libegl1 libgomp1
 export PYOPENGL_PLATFORM ?= osmesa
 OBJ    ?= 006_mustard_bottle
 
-.PHONY: help setup setup-apt setup-venv build build-release test test-rust test-python demo fetch-ycb check-data
+.PHONY: help setup setup-apt setup-venv build build-release test test-rust test-python demo fetch-ycb check-data cluster-test memory
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | column -t -s $$'\t'
@@ -56,6 +56,26 @@ test-python:
 	@if ls render_scripts/tests/test_*.py >/dev/null 2>&1; then \
 	  $(PY) -m pytest -q -rs render_scripts/tests harness/py/tests; \
 	else echo "test-python: no Python tests yet (render_scripts/tests/test_*.py)"; fi
+
+# The sharded evaluation on a real Slurm cluster (cluster/test.sh): installs Debian's slurm-wlm and munge where
+# missing, starts a single-node cluster under a temporary folder, runs the job array, merges, compares with an
+# unsharded run, cancels a task and resubmits, compares again, and removes the cluster (about a minute).
+cluster-test: build-release ## sharded eval as a Slurm job array on a throwaway single-node cluster = the unsharded run, also after a cancelled task
+	cluster/test.sh $(RELEASE_BIN)
+
+# Memory over a long video (harness/py/peak_rss.py): the peak RSS of eval over MEM_FRAMES frames of a twin video
+# against its peak over the first MEM_EARLY, for pixtrack (NeRF template) in RGB-D and RGB and for hold. Renders
+# the twin frames and builds the object's NeRF asset where missing (about 10 min of rendering for 2400 frames).
+MEM_VIDEO  ?= 0049
+MEM_OBJECT ?= 004_sugar_box
+MEM_FRAMES ?= 2400
+MEM_EARLY  ?= 300
+memory: build-release setup-venv ## peak RSS of eval over a $(MEM_FRAMES)-frame twin video vs its first $(MEM_EARLY) frames -> results/memory.md
+	@[ -f work/objects/$(MEM_OBJECT)/manifest.json ] || $(MAKE) nerf OBJ=$(MEM_OBJECT)
+	$(PY) -m render_scripts.twin --video $(MEM_VIDEO) --frames 1:$(MEM_FRAMES) --out $(TWIN_OUT) $(RS_ROOT_ARG) --quiet
+	$(PY) harness/py/peak_rss.py --pixtrack $(RELEASE_BIN) --dataset $(TWIN_OUT) $(if $(YCB_ROOT),--ycb-root $(YCB_ROOT),) \
+	  --video $(MEM_VIDEO) --object $(MEM_OBJECT) --frames $(MEM_FRAMES) --early $(MEM_EARLY) --report results/memory.md \
+	  --note "Command: \`make memory\`."
 
 check-data: ## say where the YCB data is, or how to get it
 	@if [ -z "$(YCB_ROOT)" ] || [ ! -d "$(YCB_ROOT)/models" ]; then \
@@ -201,11 +221,20 @@ ABL_VIDEOS    ?= 0050 0052
 ABL_FRAMES    ?= 1:100
 ABLATIONS     ?= depth-jacobian-off no-occlusion no-cache rgb-features no-robust mesh-template static-keyframe no-motion-prior no-shading
 
-.PHONY: paper-table paper-table-noreloc occluders overlays ablations nightly bench-track
+.PHONY: paper-table paper-table-noreloc occluders overlays ablations ablations-real nightly bench-track
 
 NIGHTLY_OBJECTS ?= 006_mustard_bottle
 NIGHTLY_VIDEOS  ?= 0050
 NIGHTLY_FRAMES  ?= 1:200
+
+# The committed per-frame CSVs of the runs in $(1)/*/ -> $(2)/<run>.csv.gz, with the runs' common protocol, data and
+# code records beside them (from `pixtrack merge`, which refuses runs of different protocols or data).
+define frames_out
+mkdir -p $(2) && rm -f $(2)/*.csv.gz $(2)/protocol.json $(2)/data.json $(2)/code.json && \
+	for d in $(1)/*/; do gzip -9 -n -c $$d/frames.csv > $(2)/$$(basename $$d).csv.gz; done && \
+	tmp=$$(mktemp -d) && $(PIXTRACK) merge $(1)/*/ --out $$tmp/m > /dev/null && \
+	for f in protocol.json data.json code.json; do [ ! -f $$tmp/m/$$f ] || cp $$tmp/m/$$f $(2)/; done; rm -rf $$tmp
+endef
 
 # The paper tracks of every object in both modes: $(1) = folder of the runs, $(2) = --reloc (oracle | none).
 define paper_runs
@@ -223,8 +252,7 @@ endef
 paper-table: build-release twin ## views -> NeRFs -> twins -> both modes -> results/paper_table.{md,csv,tex} (keeps runs made with the same configuration: eval --reuse)
 	$(call paper_runs,$(RUNS)/paper,oracle)
 	$(PIXTRACK) table $(RUNS)/paper/*/frames.csv --out results --method pixtrack
-	@mkdir -p results/paper_frames && rm -f results/paper_frames/*.csv results/paper_frames/*.csv.gz
-	@for d in $(RUNS)/paper/*/; do gzip -9 -n -c $$d/frames.csv > results/paper_frames/$$(basename $$d).csv.gz; done
+	@$(call frames_out,$(RUNS)/paper,results/paper_frames)
 	@echo "per-frame CSVs: results/paper_frames/*.csv.gz (pixtrack table reads them as they are)"
 	@$(MAKE) --no-print-directory overlays
 
@@ -269,7 +297,7 @@ overlays: ## contour overlays (GT green, estimate magenta) of the paper run -> r
 	    --run-csv $(RUNS)/paper/$${o}_$$m/frames.csv --out results/overlays/$${o}_$${v}_$${f}_$$m.png || exit 1; \
 	done; done
 
-ablations: build-release ## each ablation vs the full method on $(ABL_OBJ), twin $(ABL_VIDEOS), frames $(ABL_FRAMES) -> results/ablations.md
+ablations: build-release ## each ablation vs the full method on $(ABL_OBJ), twin $(ABL_VIDEOS), frames $(ABL_FRAMES) -> results/ablations.md; and on the real clips -> results/ablations_real.md
 	@[ -f work/objects/$(ABL_OBJ)/manifest.json ] || $(MAKE) nerf OBJ=$(ABL_OBJ)
 	@$(MAKE) twin TWIN_VIDEOS="$(ABL_VIDEOS)"
 	rm -rf $(RUNS)/ablations
@@ -281,16 +309,35 @@ ablations: build-release ## each ablation vs the full method on $(ABL_OBJ), twin
 	    --out $(RUNS)/ablations/$${a}_$$m > /dev/null || exit 1; \
 	done; done
 	$(PIXTRACK) table $(RUNS)/ablations/*/frames.csv --compare results/ablations.md
+	@$(MAKE) --no-print-directory ablations-real
 
-nightly: build-release ## fixed subset in both modes vs results/baseline.json -> results/nightly/DATE.md, history.csv; fails on regression
-	@for o in $(NIGHTLY_OBJECTS); do [ -f work/objects/$$o/manifest.json ] || $(MAKE) nerf OBJ=$$o || exit 1; done
+ablations-real: build-release ## each ablation vs the full method on the real clips (the paper objects they hold, no relocalisation) -> results/ablations_real.md
+	@objs="$(call real_present,$(REAL_OBJECTS))"; \
+	for o in $$objs; do [ -f work/objects/$$o/manifest.json ] || $(MAKE) nerf OBJ=$$o || exit 1; done; \
+	rm -rf $(RUNS)/ablations_real; \
+	for m in rgb rgbd; do for a in full $(ABLATIONS); do \
+	  case "$$m:$$a" in rgb:depth-jacobian-off|rgb:no-occlusion|rgbd:no-motion-prior|rgbd:no-shading) continue;; esac; \
+	  abl=$$( [ $$a = full ] || echo --ablation $$a ); \
+	  $(PIXTRACK) eval --method pixtrack --template nerf $$abl --dataset $(REAL_ROOT) --objects $$(echo $$objs | tr ' ' ,) \
+	    --videos $(subst $(space),$(comma),$(REAL_VIDEOS)) --frames $(REAL_FRAMES) --mode $$m --reloc none \
+	    --out $(RUNS)/ablations_real/$${a}_$$m > /dev/null || exit 1; \
+	done; done
+	$(PIXTRACK) table $(RUNS)/ablations_real/*/frames.csv --compare results/ablations_real.md \
+	  --note "Command: \`make ablations-real\` (real clips $(REAL_VIDEOS), frames $(REAL_FRAMES), each object's clips pooled; what each switch does on these clips is summarised in results/README.md)."
+
+nightly: build-release ## fixed twin subset and the real clips, both modes, vs results/baseline.json -> results/nightly/DATE.md, history.csv; fails on regression
+	@for o in $(NIGHTLY_OBJECTS) $(call real_present,$(REAL_OBJECTS)); do [ -f work/objects/$$o/manifest.json ] || $(MAKE) nerf OBJ=$$o || exit 1; done
 	@$(MAKE) twin TWIN_VIDEOS="$(NIGHTLY_VIDEOS)"
 	rm -rf $(RUNS)/nightly
 	@for m in rgb rgbd; do \
 	  $(PIXTRACK) eval --method pixtrack --template nerf --dataset $(TWIN_OUT) --objects $(subst $(space),$(comma),$(NIGHTLY_OBJECTS)) \
 	    --videos $(subst $(space),$(comma),$(NIGHTLY_VIDEOS)) --frames $(NIGHTLY_FRAMES) --mode $$m --out $(RUNS)/nightly/$$m > /dev/null || exit 1; \
+	  $(PIXTRACK) eval --method pixtrack --template nerf --dataset $(REAL_ROOT) \
+	    --objects $(subst $(space),$(comma),$(call real_present,$(REAL_OBJECTS))) --videos $(subst $(space),$(comma),$(REAL_VIDEOS)) \
+	    --frames $(REAL_FRAMES) --mode $$m --reloc none --out $(RUNS)/nightly/real_$$m > /dev/null || exit 1; \
 	done
-	$(PIXTRACK) nightly $(RUNS)/nightly/rgb/frames.csv $(RUNS)/nightly/rgbd/frames.csv $(if $(UPDATE_BASELINE),--update-baseline,)
+	$(PIXTRACK) nightly $(RUNS)/nightly/rgb/frames.csv $(RUNS)/nightly/rgbd/frames.csv \
+	  $(RUNS)/nightly/real_rgb/frames.csv $(RUNS)/nightly/real_rgbd/frames.csv $(if $(UPDATE_BASELINE),--update-baseline,)
 
 # Real clips: the NeRF-template tracker on BENCH_FRAMES of one twin video per paper object (BENCH_TRACKS,
 # object:video), RGB and RGB-D, cache on and off, BENCH_REPEATS interleaved repetitions -> results/bench_track.md.
@@ -309,6 +356,68 @@ bench-track: build-release ## tracking fps per object at 640x480 on twin clips, 
 	  $(CARGO) test --release -p tracker --lib bench_track_640x480 -- --ignored --nocapture; \
 	fi
 # --- end harness targets ---
+# --- real targets ---
+# The real YCB-Video clips, the benchmark of record: every method x mode x clip-object of REAL_VIDEOS (frames
+# REAL_FRAMES), under both protocols -- the clip as one window from the first frame's GT with no relocalisation,
+# and the oracle protocol. Runs under $(RUNS)/real/<reloc>/<method>_<mode> (kept when made with the same
+# configuration: REUSE); merged per protocol into results/real/<reloc>/ (per-frame CSV gzipped, protocol, data and
+# code records), tabulated into results/real.{md,csv}, with contour overlays of frames REAL_OVERLAY_FRAMES.
+# REAL_OBJECTS: the objects to track where the clips hold them (default: the paper's five; `make real-all` takes
+# every object of the clips and builds the NeRF assets it lacks).
+REAL_ROOT     ?= $(YCB_ROOT)
+REAL_VIDEOS   ?= 0001 0002 0049
+REAL_FRAMES   ?= 1:20
+REAL_OBJECTS  ?= $(PAPER_OBJECTS)
+REAL_METHODS  ?= pixtrack pixtrack+mesh-template keyframes icp pnp hold
+REAL_RELOCS   ?= none oracle
+REAL_OUT      ?= results/real
+REAL_OVERLAY_FRAMES ?= 1 10 20
+# the objects of REAL_OBJECTS that the clips hold (poses/index.json)
+real_present   = $(shell python3 -c 'import json,sys; d=json.load(open(sys.argv[1]))["objects_per_video"]; \
+  want=sys.argv[2].split(); have={o for v in sys.argv[3].split() for o in d.get(v, [])}; \
+  print(" ".join(o for o in want if o in have))' "$(REAL_ROOT)/poses/index.json" "$(1)" "$(REAL_VIDEOS)")
+real_clip_objects = $(shell python3 -c 'import json,sys; d=json.load(open(sys.argv[1]))["objects_per_video"]; \
+  print(" ".join(sorted({o for v in sys.argv[2].split() for o in d.get(v, [])})))' \
+  "$(REAL_ROOT)/poses/index.json" "$(REAL_VIDEOS)")
+REAL_NOTE ?= Command: \`make real\` (videos $(REAL_VIDEOS), frames $(REAL_FRAMES) of each, every method in both modes where it applies: icp needs depth, pnp is RGB). pixtrack = the NeRF template; pixtrack+mesh-template = the textured YCB mesh as the template; keyframes = the nearest static training view as the reference; icp = Open3D point-to-plane ICP on the depth; pnp = SIFT + PnP-RANSAC against the training views; hold = the previous estimate (the floor). The GT is the dataset's own (meta.mat). Tabulated $(shell date -u +%Y-%m-%d) on $(shell nproc) CPU cores (load average $(shell cut -d' ' -f1-3 /proc/loadavg 2>/dev/null) then); the fps columns are the tracking runs' own on a shared machine, not the speed benchmark (make bench-track).
+
+.PHONY: real real-all real-runs real-overlays
+
+real: build-release setup-venv ## every method x mode x clip-object of the real clips, both protocols -> results/real.{md,csv}, results/real/
+	@[ -d "$(REAL_ROOT)/data/$(firstword $(REAL_VIDEOS))" ] || { echo "real: no real clips in $(REAL_ROOT)/data (set YCB_ROOT)"; exit 1; }
+	@$(MAKE) --no-print-directory real-runs REAL_PRESENT="$(call real_present,$(REAL_OBJECTS))"
+	@$(MAKE) --no-print-directory real-overlays REAL_PRESENT="$(call real_present,$(REAL_OBJECTS))"
+
+real-all: ## make real with every object of the clips (builds the NeRF assets it lacks)
+	@$(MAKE) --no-print-directory real REAL_OBJECTS="$(real_clip_objects)" REAL_OUT=results/real_all
+
+real-runs:
+	@for o in $(REAL_PRESENT); do [ -f work/objects/$$o/manifest.json ] || $(MAKE) nerf OBJ=$$o || exit 1; done
+	@for r in $(REAL_RELOCS); do for m in $(REAL_METHODS); do for mode in rgb rgbd; do \
+	  case "$$m:$$mode" in (icp:rgb|pnp:rgbd) continue;; esac; \
+	  case "$$m" in (pixtrack+mesh-template) meth="--method pixtrack --ablation mesh-template";; (*) meth="--method $$m";; esac; \
+	  echo "real: $$r $$m $$mode"; \
+	  $(PIXTRACK) eval $$meth --dataset $(REAL_ROOT) --objects $(subst $(space),$(comma),$(REAL_PRESENT)) \
+	    --videos $(subst $(space),$(comma),$(REAL_VIDEOS)) --frames $(REAL_FRAMES) --mode $$mode --reloc $$r \
+	    --python $(PY) --out $(RUNS)/real/$$r/$${m}_$$mode $(REUSE) > /dev/null || exit 1; \
+	done; done; done
+	@for r in $(REAL_RELOCS); do rm -rf $(REAL_OUT)/$$r && \
+	  $(PIXTRACK) merge $(RUNS)/real/$$r/*/ --out $(REAL_OUT)/$$r > /dev/null && \
+	  gzip -9 -n -f $(REAL_OUT)/$$r/frames.csv && rm -f $(REAL_OUT)/$$r/*_ycbv-test.csv || exit 1; \
+	done
+	$(PIXTRACK) table $(REAL_OUT)/*/frames.csv.gz --clips $(REAL_OUT).md --title "Real YCB-Video clips" --note "$(REAL_NOTE)" > /dev/null
+	@echo "real: $(REAL_OUT).md, $(REAL_OUT).csv, per-frame rows in $(REAL_OUT)/*/frames.csv.gz"
+
+real-overlays:
+	@for v in $(REAL_VIDEOS); do for f in $(REAL_OVERLAY_FRAMES); do for mode in rgb rgbd; do \
+	  objs=$$(python3 -c 'import json,sys; d=json.load(open(sys.argv[1]))["objects_per_video"]; \
+	    print(",".join(o for o in sys.argv[2].split() if o in d.get(sys.argv[3], [])))' "$(REAL_ROOT)/poses/index.json" "$(REAL_PRESENT)" $$v); \
+	  [ -n "$$objs" ] || continue; \
+	  $(PIXTRACK) overlay --dataset $(REAL_ROOT) --video $$v --frame $$f --objects $$objs --method pixtrack --mode $$mode \
+	    --run-csv $(REAL_OUT)/none/frames.csv.gz --out $(REAL_OUT)/overlays/$${v}_$$(printf %06d $$f)_$$mode.jpg > /dev/null || exit 1; \
+	done; done; done
+	@echo "real: overlays in $(REAL_OUT)/overlays/ (green = GT, magenta = pixtrack's estimate, no relocalisation)"
+# --- end real targets ---
 # --- baselines targets ---
 # Every method on the same twin frames, interleaved per object so that their fps are measured under the same load
 # (issue 7): pixtrack (NeRF template), keyframes (static training view as the reference), icp (RGB-D, Open3D),
@@ -332,8 +441,7 @@ baselines: build-release setup-venv ## pixtrack, keyframes, icp, pnp, hold on th
 	    --videos $(subst $(space),$(comma),$(call tracks_of,$(o))) --frames $(BASE_FRAMES) --mode $$mode \
 	    --python $(PY) --out $$out $(REUSE) > /dev/null || exit 1; \
 	done; done;)
-	@mkdir -p results/baselines_frames && rm -f results/baselines_frames/*.csv.gz
-	@for d in $(RUNS)/baselines/*/; do gzip -9 -n -c $$d/frames.csv > results/baselines_frames/$$(basename $$d).csv.gz; done
+	@$(call frames_out,$(RUNS)/baselines,results/baselines_frames)
 	$(PIXTRACK) table results/baselines_frames/*.csv.gz --method pixtrack --baselines results/baselines.md --note "$(BASE_NOTE)"
 # --- end baselines targets ---
 # --- basin targets ---
@@ -385,3 +493,12 @@ basin-sensor: basin-inputs ## the twin check again with the twins' depth noise t
 	  --twin-variants noangle=$(BASIN_VARIANTS)/noangle,nonoise_drops=$(BASIN_VARIANTS)/nonoise_drops \
 	  --out results/basin_sensor.md --trials-csv $(RUNS)/basin_sensor/trials.csv
 # --- end basin targets ---
+# --- gpu targets ---
+# The GPU path (crate gpu/, wgpu compute shaders): each stage against the CPU's in the same run, on the adapter
+# `--device gpu` takes (Mesa's software Vulkan driver, lavapipe, where there is no GPU) and on a hardware GPU where
+# there is one. GPU_BENCH_ARGS go to the bench (e.g. --reps 30 --frames 100).
+GPU_BENCH_ARGS ?=
+.PHONY: bench-gpu
+bench-gpu: ## the GPU path stage by stage (reference render, features, tracked frames) against the CPU -> results/gpu.md
+	$(CARGO) run --release -p gpu --example bench_gpu -- --out results/gpu.md $(GPU_BENCH_ARGS)
+# --- end gpu targets ---

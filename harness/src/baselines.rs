@@ -196,8 +196,9 @@ pub struct BaselineTracker {
 }
 
 impl BaselineTracker {
-    /// One frame through the worker: the new pose and the worker's compute time (ms).
-    pub fn estimate(&self, frame: &Frame) -> Result<(Pose, f64)> {
+    /// One frame through the worker: the new pose, the worker's compute time (ms), and, where the worker kept the
+    /// previous pose because it could not estimate this frame (its `info.status` is `hold`), its reason.
+    pub fn estimate(&self, frame: &Frame) -> Result<(Pose, f64, Option<String>)> {
         let k = &frame.intrinsics;
         let (kind, payload): (&str, Vec<u8>) = match self.baseline {
             Baseline::Icp => {
@@ -235,7 +236,16 @@ impl BaselineTracker {
         // re-orthonormalise (the worker's float64 rotation is orthonormal to ~1e-12; this keeps it exact)
         let r = Rotation3::from_matrix_eps(raw.rotation.matrix(), 1e-12, 20, Rotation3::identity());
         let pose = Pose::from_parts(raw.translation, r);
-        Ok((pose, reply.get("ms").and_then(Value::as_f64).unwrap_or(0.0)))
+        let info = reply.get("info");
+        let held = info.and_then(|i| i.get("status")).and_then(Value::as_str) == Some("hold");
+        let failure = held.then(|| {
+            let why = info
+                .and_then(|i| i.get("reason"))
+                .and_then(Value::as_str)
+                .unwrap_or("no reason given");
+            format!("{}: {why}", self.baseline.name())
+        });
+        Ok((pose, reply.get("ms").and_then(Value::as_f64).unwrap_or(0.0), failure))
     }
 }
 
@@ -244,22 +254,21 @@ impl TrackStep<Frame> for BaselineTracker {
         self.pose = *t_cam_obj;
     }
 
-    /// # Panics
-    /// When the worker dies or refuses a frame: a broken environment, not a tracking failure (a run killed this
-    /// way continues with `--resume`).
-    fn step(&mut self, frame: &Frame) -> (Pose, StepInfo) {
+    /// A worker that dies or refuses a frame is an error that stops the run (a broken environment, not a tracking
+    /// failure; the run continues with `--resume`).
+    fn step(&mut self, frame: &Frame) -> Result<(Pose, StepInfo)> {
         let t0 = std::time::Instant::now();
-        let (pose, ms) = match self.estimate(frame) {
-            Ok(x) => x,
-            Err(e) => panic!("{} baseline, frame {}: {e}", self.baseline.name(), frame.frame),
-        };
+        let (pose, ms, failure) = self.estimate(frame).map_err(|e| {
+            HarnessError::Config(format!("{} baseline, frame {}: {e}", self.baseline.name(), frame.frame))
+        })?;
         self.pose = pose;
         let info = StepInfo {
             ms_optimize: ms,
             ms_total: t0.elapsed().as_secs_f64() * 1000.0,
+            failure,
             ..Default::default()
         };
-        (self.pose, info)
+        Ok((self.pose, info))
     }
 }
 
@@ -322,7 +331,7 @@ mod tests {
             let start = Pose::from_parts(gt.translation * d.translation, d.rotation * gt.rotation);
             let mut t = method.tracker("009_gelatin_box", Mode::Rgbd).unwrap();
             t.reset(&start);
-            let (est, info) = t.step(&frame);
+            let (est, info) = t.step(&frame).unwrap();
             let (a0, a1) = (
                 crate::metrics::add(&start, &gt, &points) * 1000.0,
                 crate::metrics::add(&est, &gt, &points) * 1000.0,

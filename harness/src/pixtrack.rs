@@ -10,6 +10,10 @@
 //! Reference: [`ReferenceSource::Render`] renders the template at the previous estimate (PixTrack);
 //! [`ReferenceSource::StaticKeyframe`] takes the nearest static training view instead ([`crate::keyframes`]; PixLoc
 //! used for tracking as-is, `--method keyframes`), aligning at points back-projected from the keyframes' depth.
+//!
+//! Device: with [`PixTrackConfig::device`] `gpu` the NeRF template's render and the gradient pyramids run on the
+//! [`Accelerator`] given to [`PixTrackMethod::with_accelerator`] (the `gpu` crate's); the mesh template, keyframes,
+//! raw-colour features and everything after the features stay on the CPU.
 
 use crate::error::{HarnessError, Result};
 use crate::keyframes::KeyframeRenderer;
@@ -23,10 +27,12 @@ use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use std::sync::Arc;
+use tracker::align::config::ConfigError;
 use tracker::align::{
     refine, AlignConfig, BakedGridRenderer, CacheConfig, CachedRenderer, QueryFrame, ReferenceRenderer, ReferenceView,
-    RefineError, RefineReport, RenderError,
+    RefineError, RefineReport, RenderError, Termination,
 };
+use tracker::device::{Accelerator, Device};
 use tracker::features::{FeatureExtractor, GradientConfig, GradientExtractor, RgbExtractor};
 use tracker::lie::ChannelMap;
 use tracker::nerf::ObjectAsset;
@@ -159,6 +165,14 @@ pub struct PixTrackConfig {
     /// (the default): no other object is known.
     #[serde(default)]
     pub occluder_runs: Vec<PathBuf>,
+    /// Where the NeRF template's reference render and the gradient feature pyramids run: `cpu` (default) or `gpu`
+    /// (the accelerator given to [`PixTrackMethod::with_accelerator`]; `--device`, which resolves `auto`).
+    #[serde(default)]
+    pub device: Device,
+    /// The adapter that ran them with `device: gpu` (name, API, kind), as `--device` found it; a record, not a
+    /// setting (`None` on the CPU).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adapter: Option<String>,
 }
 
 /// Overrides of the gradient extractor's settings ([`GradientConfig`]); unset fields keep its defaults.
@@ -203,6 +217,83 @@ impl PixTrackConfig {
         self.strides = strides;
         self.strides_rgbd = None;
     }
+
+    /// Refuses a configuration that cannot track, naming the field (a dotted path from the configuration's root,
+    /// as `--method-json` writes it): an empty pyramid (`strides`, `strides_rgbd`) or one that is not positive and
+    /// decreasing, a non-positive point voxel or texture factor, a negative or non-finite motion factor, cache
+    /// thresholds that are not numbers ≥ 0 or a cache of no view, gradient settings that are not finite, and what
+    /// [`AlignConfig::validate`] refuses (empty or all-zero iteration caps, non-positive damping, …).
+    pub fn validate(&self) -> std::result::Result<(), ConfigError> {
+        let pyramid = |field: &str, s: &[u32]| -> std::result::Result<(), ConfigError> {
+            if s.is_empty() {
+                return Err(ConfigError::new(
+                    field,
+                    "empty: no pyramid level to align on (coarse to fine, e.g. [4, 2, 1])",
+                ));
+            }
+            if s.contains(&0) || s.windows(2).any(|w| w[0] <= w[1]) {
+                return Err(ConfigError::new(
+                    field,
+                    format!("{s:?}: strides must be positive and decreasing, coarse to fine"),
+                ));
+            }
+            Ok(())
+        };
+        pyramid("strides", &self.strides)?;
+        if let Some(s) = &self.strides_rgbd {
+            pyramid("strides_rgbd", s)?;
+        }
+        self.align.validate().map_err(|e| e.under("align"))?;
+        if !(self.point_voxel_fraction.is_finite() && self.point_voxel_fraction > 0.0) {
+            return Err(ConfigError::new(
+                "point_voxel_fraction",
+                format!("{}: must be a finite number > 0", self.point_voxel_fraction),
+            ));
+        }
+        if self.texture_downsample == 0 {
+            return Err(ConfigError::new("texture_downsample", "0: must be 1 or more"));
+        }
+        if !(self.velocity_factor.is_finite() && self.velocity_factor >= 0.0) {
+            return Err(ConfigError::new(
+                "velocity_factor",
+                format!("{}: must be a finite number ≥ 0", self.velocity_factor),
+            ));
+        }
+        if let Some(c) = &self.cache {
+            for (f, v) in [
+                ("cache.max_translation", c.max_translation),
+                ("cache.max_rotation", c.max_rotation),
+                ("cache.depth_max_translation", c.depth_max_translation),
+                ("cache.depth_max_rotation", c.depth_max_rotation),
+            ] {
+                if !(v.is_finite() && v >= 0.0) {
+                    return Err(ConfigError::new(f, format!("{v}: must be a finite number ≥ 0")));
+                }
+            }
+            if c.capacity == 0 {
+                return Err(ConfigError::new(
+                    "cache.capacity",
+                    "0: a cache of no view (null switches the cache off)",
+                ));
+            }
+        }
+        let g = &self.gradient;
+        for (f, v) in [
+            ("gradient.sigma_pre", g.sigma_pre),
+            ("gradient.sigma_window", g.sigma_window),
+            ("gradient.contrast_floor", g.contrast_floor),
+        ] {
+            if let Some(v) = v {
+                if !(v.is_finite() && v >= 0.0) {
+                    return Err(ConfigError::new(f, format!("{v}: must be a finite number ≥ 0")));
+                }
+            }
+        }
+        if self.reference == ReferenceSource::StaticKeyframe && self.keyframes_subdir.is_empty() {
+            return Err(ConfigError::new("keyframes_subdir", "empty: no keyframe folder"));
+        }
+        Ok(())
+    }
 }
 
 impl Default for PixTrackConfig {
@@ -223,6 +314,8 @@ impl Default for PixTrackConfig {
             reference: ReferenceSource::Render,
             keyframes_subdir: default_keyframes_subdir(),
             occluder_runs: Vec::new(),
+            device: Device::Cpu,
+            adapter: None,
         }
     }
 }
@@ -239,6 +332,8 @@ pub struct PixTrackMethod {
     loaded: std::sync::Mutex<std::collections::BTreeMap<String, LoadedNerf>>,
     /// Occluder runs already loaded, per mode and list of runs.
     occluders: std::sync::Mutex<std::collections::BTreeMap<(Mode, Vec<PathBuf>), Arc<Occluders>>>,
+    /// The device of [`PixTrackConfig::device`] `gpu`.
+    accelerator: Option<Arc<dyn Accelerator>>,
 }
 
 /// An object's baked grid, its surface points (as trained) and its calibrated scale ([`NerfScale`]).
@@ -253,6 +348,26 @@ impl PixTrackMethod {
             cfg,
             loaded: Default::default(),
             occluders: Default::default(),
+            accelerator: None,
+        }
+    }
+
+    /// This method with `accel` running the stages of configurations whose `device` is `gpu`.
+    pub fn with_accelerator(mut self, accel: Option<Arc<dyn Accelerator>>) -> Self {
+        self.accelerator = accel;
+        self
+    }
+
+    /// The accelerator `cfg.device` asks for: `None` on the CPU, an error when `gpu` has none.
+    fn device_for(&self, cfg: &PixTrackConfig) -> Result<Option<&dyn Accelerator>> {
+        match (cfg.device, &self.accelerator) {
+            (Device::Cpu, _) => Ok(None),
+            (Device::Gpu, Some(a)) => Ok(Some(a.as_ref())),
+            (Device::Gpu, None) => Err(HarnessError::Config(
+                "device gpu: no GPU accelerator was opened for this method (pass --device gpu to the command, in a \
+                 build with the gpu feature)"
+                    .into(),
+            )),
         }
     }
 
@@ -301,6 +416,14 @@ impl PixTrackMethod {
                 "{e} (build it with `make nerf OBJ={object}`, or use --template mesh)"
             ))
         })?;
+        if asset.manifest.object != object {
+            return Err(HarnessError::Config(format!(
+                "{}: field `object`: the asset is of {}, not of {object} (an asset copied from another object's \
+                 folder?)",
+                dir.join("manifest.json").display(),
+                asset.manifest.object
+            )));
+        }
         // checked at load: finite, 0.5–2
         let scale = asset.manifest.scale;
         if self.cfg.nerf_scale != NerfScale::Off && asset.manifest.eval.get("calibration").is_none() {
@@ -431,6 +554,8 @@ pub enum TemplateRenderer {
     Mesh(MeshRenderer),
     /// The nearest static keyframe (no rendering).
     Keyframes(KeyframeRenderer),
+    /// A renderer on an [`Accelerator`] (the baked NeRF grid on the GPU).
+    Device(Box<dyn ReferenceRenderer>),
 }
 
 impl ReferenceRenderer for TemplateRenderer {
@@ -439,6 +564,7 @@ impl ReferenceRenderer for TemplateRenderer {
             TemplateRenderer::Nerf(r) => r.render(k, t_cam_obj),
             TemplateRenderer::Mesh(r) => r.render(k, t_cam_obj),
             TemplateRenderer::Keyframes(r) => r.render(k, t_cam_obj),
+            TemplateRenderer::Device(r) => r.render(k, t_cam_obj),
         }
     }
 }
@@ -492,15 +618,27 @@ impl PixTrackMethod {
     /// A tracker of `object` configured by `cfg` instead of the method's own settings (the assets loaded so far
     /// are reused): lets a benchmark compare settings without loading each NeRF again.
     pub fn tracker_with(&self, object: &str, mode: Mode, cfg: &PixTrackConfig) -> Result<PixTrack> {
+        cfg.validate()
+            .map_err(|e| HarnessError::Config(format!("the pixtrack method's configuration: {e}")))?;
+        // a device asked for and not there is said first, before any asset is read
+        self.device_for(cfg)?;
         if cfg.reference == ReferenceSource::StaticKeyframe {
             let dir = cfg.assets.join(object).join(&cfg.keyframes_subdir);
             let kf = KeyframeRenderer::load(&dir, 8)?;
             let diameter = self.frames.get(object)?.bop_diameter_mm / 1000.0;
             let points = kf.points(diameter * cfg.point_voxel_fraction, 2);
-            return Ok(PixTrack::new(TemplateRenderer::Keyframes(kf), points, cfg, mode));
+            let extractor = extractor_for(cfg, mode, self.device_for(cfg)?)?;
+            return Ok(PixTrack::with_extractor(
+                TemplateRenderer::Keyframes(kf),
+                points,
+                cfg,
+                mode,
+                extractor,
+            ));
         }
         let (inner, points) = self.template(object, cfg, mode)?;
-        let mut t = PixTrack::new(inner, points, cfg, mode);
+        let extractor = extractor_for(cfg, mode, self.device_for(cfg)?)?;
+        let mut t = PixTrack::with_extractor(inner, points, cfg, mode, extractor);
         if !cfg.occluder_runs.is_empty() {
             t.occluders = Some((self.occluders(cfg, mode)?, object.to_string()));
         }
@@ -521,10 +659,15 @@ impl PixTrackMethod {
             Template::Nerf => {
                 let (grid, points, scale) = self.nerf(object)?;
                 let scale = if cfg.nerf_scale.applies(mode) { scale } else { 1.0 };
-                (
-                    TemplateRenderer::Nerf(BakedGridRenderer::new(grid, &points, 8).with_scale(scale)),
-                    points,
-                )
+                let cpu = BakedGridRenderer::new(grid, &points, 8).with_scale(scale);
+                let renderer = match self.device_for(cfg)? {
+                    Some(d) => TemplateRenderer::Device(
+                        d.baked_renderer(&cpu)
+                            .map_err(|e| HarnessError::Config(format!("device gpu, {object}: {e}")))?,
+                    ),
+                    None => TemplateRenderer::Nerf(cpu),
+                };
+                (renderer, points)
             }
             Template::Mesh => {
                 let mesh = load_mesh_y(&self.models_dir, object, &self.frames)?;
@@ -564,13 +707,23 @@ pub(crate) fn mesh_renderer(
 
 impl PixTrack {
     /// A tracker rendering `template`, aligning at `points` (object frame), configured by `cfg` for `mode`.
+    /// Its stages run on the CPU, whatever `cfg.device` says ([`PixTrackMethod::tracker_with`] puts them on the
+    /// device).
     pub fn new(template: TemplateRenderer, points: Vec<Point3<f64>>, cfg: &PixTrackConfig, mode: Mode) -> Self {
+        let extractor = extractor_for(cfg, mode, None).expect("the CPU extractors cannot fail");
+        Self::with_extractor(template, points, cfg, mode, extractor)
+    }
+
+    /// [`PixTrack::new`] with `extractor` as its feature extractor.
+    pub fn with_extractor(
+        template: TemplateRenderer,
+        points: Vec<Point3<f64>>,
+        cfg: &PixTrackConfig,
+        mode: Mode,
+        extractor: Box<dyn FeatureExtractor>,
+    ) -> Self {
         let renderer_kind = matches!(template, TemplateRenderer::Keyframes(_));
         let strides = cfg.strides_for(mode).to_vec();
-        let extractor: Box<dyn FeatureExtractor> = match cfg.features {
-            Features::Gradient => Box::new(GradientExtractor::new(cfg.gradient.config(strides.clone()))),
-            Features::Rgb => Box::new(RgbExtractor::new(strides.clone())),
-        };
         let (renderer, cached): (Arc<dyn ReferenceRenderer>, _) = match &cfg.cache {
             Some(c) => {
                 let cr = Arc::new(CachedRenderer::new(template, c.for_depth(mode == Mode::Rgbd)));
@@ -601,6 +754,22 @@ impl PixTrack {
             occluders: None,
         }
     }
+}
+
+/// The feature extractor of `cfg` in `mode`: the gradient descriptor on `device` when given, else on the CPU.
+fn extractor_for(
+    cfg: &PixTrackConfig,
+    mode: Mode,
+    device: Option<&dyn Accelerator>,
+) -> Result<Box<dyn FeatureExtractor>> {
+    let strides = cfg.strides_for(mode).to_vec();
+    Ok(match (cfg.features, device) {
+        (Features::Gradient, Some(d)) => d
+            .gradient_extractor(&cfg.gradient.config(strides))
+            .map_err(|e| HarnessError::Config(format!("device gpu: {e}")))?,
+        (Features::Gradient, None) => Box::new(GradientExtractor::new(cfg.gradient.config(strides))),
+        (Features::Rgb, _) => Box::new(RgbExtractor::new(strides)),
+    })
 }
 
 impl PixTrack {
@@ -704,7 +873,7 @@ impl TrackStep<Frame> for PixTrack {
         self.previous = None;
     }
 
-    fn step(&mut self, frame: &Frame) -> (Pose, StepInfo) {
+    fn step(&mut self, frame: &Frame) -> crate::Result<(Pose, StepInfo)> {
         let t0 = std::time::Instant::now();
         let mut query = self.query(frame);
         let mut ms_occluders = 0.0;
@@ -725,8 +894,13 @@ impl TrackStep<Frame> for PixTrack {
         };
         match self.refine_from(&query, &start) {
             Ok(rep) => {
-                self.previous = Some(self.pose);
-                self.pose = rep.pose;
+                info.failure = refine_failure(&rep);
+                if info.failure.is_some() {
+                    self.previous = None;
+                } else {
+                    self.previous = Some(self.pose);
+                    self.pose = rep.pose;
+                }
                 info.iterations = rep
                     .passes
                     .iter()
@@ -740,15 +914,47 @@ impl TrackStep<Frame> for PixTrack {
                 info.ms_optimize = rep.align_seconds * 1000.0;
             }
             Err(e) => {
-                tracing::debug!("frame {}: refine failed, keeping the previous pose: {e}", frame.frame);
+                info.failure = Some(format!("refine: {e}"));
                 self.previous = None;
             }
+        }
+        if let Some(why) = &info.failure {
+            tracing::warn!(
+                "video {} frame {}: {why}; the frame is failed and the tracker keeps its previous pose",
+                frame.video,
+                frame.frame
+            );
         }
         // a hit: this frame rendered nothing (every pass was served from the cache)
         info.cache_hit = misses_before.is_some_and(|m| self.cached.as_ref().is_some_and(|c| c.stats().misses == m));
         info.ms_total = t0.elapsed().as_secs_f64() * 1000.0;
-        (self.pose, info)
+        Ok((self.pose, info))
     }
+}
+
+/// Why a refinement that returned did not refine: no level of any pass ran an iteration on enough valid points
+/// (each level was skipped for too few points, failed its solve, or had no iteration). `None` when one did.
+pub fn refine_failure(rep: &RefineReport) -> Option<String> {
+    let levels = rep.passes.iter().flat_map(|p| p.levels.iter());
+    let ran = levels
+        .clone()
+        .any(|l| l.iterations > 0 && !matches!(l.termination, Termination::TooFewPoints | Termination::SolverFailed));
+    if ran {
+        return None;
+    }
+    let mut why: Vec<String> = levels
+        .map(|l| match l.termination {
+            Termination::TooFewPoints => format!("stride {}: {} valid points", l.stride, l.points),
+            Termination::SolverFailed => format!("stride {}: the solve failed", l.stride),
+            _ => format!("stride {}: no iteration", l.stride),
+        })
+        .collect();
+    why.dedup();
+    Some(if why.is_empty() {
+        "refine: no pyramid level to run".to_string()
+    } else {
+        format!("refine: no level ran ({})", why.join(", "))
+    })
 }
 
 #[cfg(test)]
@@ -778,6 +984,38 @@ mod tests {
         Ablation::NoShading.apply(&mut cfg);
         assert!(cfg.align.shading.is_none());
         assert!(Ablation::parse("no-such-ablation").is_none());
+    }
+
+    #[test]
+    fn the_device_is_recorded_and_configs_without_it_read_as_the_cpu() {
+        let cpu = serde_json::to_value(PixTrackConfig::default()).unwrap();
+        assert_eq!(cpu["device"], "cpu");
+        assert!(cpu.get("adapter").is_none(), "no adapter line on the CPU");
+        let mut old = cpu.clone();
+        old.as_object_mut().unwrap().remove("device");
+        let back: PixTrackConfig = serde_json::from_value(old).unwrap();
+        assert_eq!(back.device, Device::Cpu);
+        let gpu = PixTrackConfig {
+            device: Device::Gpu,
+            adapter: Some("llvmpipe (Vulkan, software (CPU))".into()),
+            ..Default::default()
+        };
+        let v = serde_json::to_value(&gpu).unwrap();
+        assert_eq!(
+            (v["device"].as_str(), v["adapter"].as_str()),
+            (Some("gpu"), gpu.adapter.as_deref())
+        );
+        // a gpu configuration without an accelerator is refused with a message, not run on the CPU
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("model_frames.json"), "{}").unwrap();
+        let frames = ModelFrames::load(&dir.path().join("model_frames.json")).unwrap();
+        let m = PixTrackMethod::new(dir.path().to_path_buf(), frames, gpu);
+        let err = m
+            .tracker("006_mustard_bottle", Mode::Rgbd)
+            .err()
+            .expect("refused")
+            .to_string();
+        assert!(err.contains("device gpu"), "{err}");
     }
 
     #[test]

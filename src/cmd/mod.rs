@@ -2,6 +2,7 @@
 pub mod basin;
 pub mod bench;
 pub mod demo;
+pub mod device;
 pub mod eval;
 pub mod inspect;
 pub mod merge;
@@ -9,6 +10,7 @@ pub mod nerf;
 pub mod nightly;
 pub mod overlay;
 pub mod refine;
+pub mod rescore;
 pub mod reuse;
 pub mod table;
 pub mod tuning;
