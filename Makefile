@@ -417,6 +417,59 @@ real-overlays:
 	    --run-csv $(REAL_OUT)/none/frames.csv.gz --out $(REAL_OUT)/overlays/$${v}_$$(printf %06d $$f)_$$mode.jpg > /dev/null || exit 1; \
 	done; done; done
 	@echo "real: overlays in $(REAL_OUT)/overlays/ (green = GT, magenta = pixtrack's estimate, no relocalisation)"
+
+# The realism ladder: twins of the real clips' frames (REALISM_VIDEOS, REALISM_FRAMES), each rung the one before
+# plus one effect of the real frames (render_scripts/realism.py), the same methods run on every rung and on the real
+# frames, and each rung's medians beside the real ones -> results/realism.md. Needs the GT audit's refined GT
+# ($(GT_AUDIT_OUT), make gt-audit): the audit's poses place the objects of rung gt_error, its registration the
+# colour of rung registration. The first frame of each clip is the start, so the medians are over the others.
+REALISM_VIDEOS  ?= 0001 0002 0049
+REALISM_FRAMES  ?= 1:10
+REALISM_OUT     ?= work/realism
+REALISM_METHODS ?= pixtrack:rgb pixtrack:rgbd icp:rgbd
+REALISM_RUNGS   ?= ideal gt_error registration colour camera surroundings
+REALISM_EFFECTS  = $(if $(filter registration,$(1)),--registration $(GT_AUDIT_OUT)) \
+  $(if $(filter colour,$(1)),--colour) $(if $(filter camera,$(1)),--blur --noise) \
+  $(if $(filter surroundings,$(1)),--surroundings)
+REALISM_DESC = ideal=the twin as make twin renders it (the dataset's GT is the truth);gt_error=rendered at the GT audit's refined GT, started from and scored against the dataset's GT (the GT's error);registration=the colour image seen by the audit's colour camera (offset, scale, roll against the depth / GT camera);colour=the camera's colour response and the scan's colours (per-channel LUT fitted to the real objects' pixels);camera=blur and pixel noise fitted to the real frames (texture and optics blur; camera noise);surroundings=the real frames' background and clutter, colour and depth
+REALISM_FIRST = $(firstword $(subst :, ,$(REALISM_FRAMES)))
+REALISM_LAST  = $(lastword $(subst :, ,$(REALISM_FRAMES)))
+
+.PHONY: realism realism-twins realism-runs
+realism: build-release setup-venv ## the realism ladder on the real clips' frames -> results/realism.md (needs make gt-audit)
+	@$(MAKE) --no-print-directory realism-twins
+	@$(MAKE) --no-print-directory realism-runs REAL_PRESENT="$(call real_present,$(REAL_OBJECTS))"
+	$(PY) -m render_scripts.realism report --runs $(RUNS)/realism --out results/realism.md \
+	  --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) --frames $$(($(REALISM_FIRST) + 1)):$(REALISM_LAST) \
+	  --methods $(subst $(space),$(comma),$(REALISM_METHODS)) --rungs "$(REALISM_DESC)" \
+	  $(foreach r,$(filter-out ideal gt_error,$(REALISM_RUNGS)),--fitted $(r)=$(REALISM_OUT)/$(r)) $(RS_ROOT_ARG) \
+	  --note "# Realism ladder: twins of the real clips' frames against the real frames\n\nCommand: \`make realism\` (videos $(REALISM_VIDEOS), frames $(REALISM_FRAMES), medians over frames $$(($(REALISM_FIRST) + 1))–$(REALISM_LAST): the first is the start; objects $(call real_present,$(REAL_OBJECTS)); no relocalisation). Each rung is the one above plus one effect of the real frames, fitted per video on the real frames of $(REALISM_FRAMES); the same binary tracks every rung and the real frames in one run. A failed frame (more than 10 cm or 10 deg off, or one the tracker could not refine) counts as infinite in a median; a ratio is real / twin, so above 1 the twin is optimistic."
+
+realism-twins:
+	@for v in $(REALISM_VIDEOS); do ls $(GT_AUDIT_OUT)/$$v/refine.json > /dev/null || { echo "realism: no refined GT of $$v in $(GT_AUDIT_OUT) (make gt-audit)"; exit 1; }; done
+	@for v in $(REALISM_VIDEOS); do $(PY) -m render_scripts.twin --video $$v --frames $(REALISM_FRAMES) \
+	  --out $(REALISM_OUT)/ideal $(RS_ROOT_ARG) --quiet || exit 1; done
+	$(PY) -m render_scripts.realism gt-twin --refined $(GT_AUDIT_OUT) --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) \
+	  --frames $(REALISM_FRAMES) --out $(REALISM_OUT)/gt_error $(RS_ROOT_ARG) --quiet
+	@rungs="$(filter-out ideal gt_error,$(REALISM_RUNGS))"; have=""; for r in $$rungs; do have="$$have $$r"; \
+	  echo "realism: rung $$r"; \
+	  $(MAKE) --no-print-directory -s realism-effects RUNG=$$r HAVE="$$have" || exit 1; done
+
+realism-effects:
+	$(PY) -m render_scripts.realism effects --twin $(REALISM_OUT)/gt_error --out $(REALISM_OUT)/$(RUNG) \
+	  --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) --frames $(REALISM_FRAMES) \
+	  $(call REALISM_EFFECTS,$(HAVE)) $(RS_ROOT_ARG) --quiet
+
+realism-runs:
+	@for o in $(REAL_PRESENT); do [ -f work/objects/$$o/manifest.json ] || $(MAKE) nerf OBJ=$$o || exit 1; done
+	@for r in real $(REALISM_RUNGS); do for mm in $(REALISM_METHODS); do \
+	  m=$${mm%%:*}; mode=$${mm##*:}; \
+	  case "$$r" in (real) ds=$(REAL_ROOT);; (*) ds=$(REALISM_OUT)/$$r;; esac; \
+	  echo "realism: $$r $$m $$mode"; \
+	  $(PIXTRACK) eval --method $$m --dataset $$ds --objects $(subst $(space),$(comma),$(REAL_PRESENT)) \
+	    --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) --frames $(REALISM_FRAMES) --mode $$mode --reloc none \
+	    --python $(PY) --out $(RUNS)/realism/$$r/$${m}_$$mode $(REUSE) > /dev/null || exit 1; \
+	done; done
 # --- end real targets ---
 # --- baselines targets ---
 # Every method on the same twin frames, interleaved per object so that their fps are measured under the same load
