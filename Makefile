@@ -387,6 +387,24 @@ real: build-release setup-venv ## every method x mode x clip-object of the real 
 	@[ -d "$(REAL_ROOT)/data/$(firstword $(REAL_VIDEOS))" ] || { echo "real: no real clips in $(REAL_ROOT)/data (set YCB_ROOT)"; exit 1; }
 	@$(MAKE) --no-print-directory real-runs REAL_PRESENT="$(call real_present,$(REAL_OBJECTS))"
 	@$(MAKE) --no-print-directory real-overlays REAL_PRESENT="$(call real_present,$(REAL_OBJECTS))"
+	@if [ -f $(GT_AUDIT_OUT)/$(firstword $(REAL_VIDEOS))/refine.json ]; then $(MAKE) --no-print-directory real-refined; \
+	  else echo "real: no refined GT in $(GT_AUDIT_OUT) (make gt-audit): scored against the dataset's GT only"; fi
+
+# The runs of make real scored against the GT audit's refined GT as well ($(GT_AUDIT_OUT), make gt-audit):
+# $(REAL_OUT)_refined.md in the layout of $(REAL_OUT).md, and a section of both side by side at the end of
+# $(REAL_OUT).md. The dataset's GT stays the standard.
+.PHONY: real-refined
+real-refined: ## the runs of make real against the GT audit's refined GT too -> results/real_refined.md, a section in results/real.md
+	@for r in $(REAL_RELOCS); do mkdir -p $(REAL_OUT)_refined/$$r && \
+	  for f in code.json data.json protocol.json; do cp $(REAL_OUT)/$$r/$$f $(REAL_OUT)_refined/$$r/ || exit 1; done && \
+	  $(PIXTRACK) rescore $(REAL_OUT)/$$r/frames.csv.gz --out $(REAL_OUT)_refined/$$r/frames.csv.gz \
+	    --gt-refined $(GT_AUDIT_OUT) $(if $(YCB_ROOT),--ycb-root $(YCB_ROOT),) || exit 1; done
+	$(PIXTRACK) table $(REAL_OUT)_refined/*/frames.csv.gz --clips $(REAL_OUT)_refined.md \
+	  --title "Real YCB-Video clips against the GT audit's refined GT" \
+	  --note "Command: \`make real-refined\`: the per-frame rows of $(REAL_OUT).md re-scored (\`pixtrack rescore --gt-refined $(GT_AUDIT_OUT)\`) against the GT that \`make gt-audit\` refined (results/gt_audit.md). The dataset's GT (meta.mat) is the standard: $(REAL_OUT).md. Under oracle relocalisation the restarts stay where the dataset's GT put them (a re-scoring, not a re-run)." > /dev/null
+	$(PY) -m render_scripts.realism gt-compare --standard $(REAL_OUT)/none/frames.csv.gz \
+	  --refined $(REAL_OUT)_refined/none/frames.csv.gz --into $(REAL_OUT).md \
+	  --note "The runs above without relocalisation, each median against the dataset's GT (the standard, as everywhere above) → against the GT refined by \`make gt-audit\` (results/gt_audit.md; the full tables in $(REAL_OUT)_refined.md). Command: \`make real-refined\`. A failed frame counts as infinite."
 
 real-all: ## make real with every object of the clips (builds the NeRF assets it lacks)
 	@$(MAKE) --no-print-directory real REAL_OBJECTS="$(real_clip_objects)" REAL_OUT=results/real_all
@@ -421,17 +439,19 @@ real-overlays:
 # The realism ladder: twins of the real clips' frames (REALISM_VIDEOS, REALISM_FRAMES), each rung the one before
 # plus one effect of the real frames (render_scripts/realism.py), the same methods run on every rung and on the real
 # frames, and each rung's medians beside the real ones -> results/realism.md. Needs the GT audit's refined GT
-# ($(GT_AUDIT_OUT), make gt-audit): the audit's poses place the objects of rung gt_error, its registration the
-# colour of rung registration. The first frame of each clip is the start, so the medians are over the others.
+# ($(GT_AUDIT_OUT), make gt-audit): the audit's poses place the objects of rungs gt_error and lighting, its
+# registration the colour of rung registration; the image effects are fitted and added on the lighting rung. The first frame of each clip is the start, so the medians are over the others.
 REALISM_VIDEOS  ?= 0001 0002 0049
 REALISM_FRAMES  ?= 1:10
 REALISM_OUT     ?= work/realism
 REALISM_METHODS ?= pixtrack:rgb pixtrack:rgbd icp:rgbd
-REALISM_RUNGS   ?= ideal gt_error registration colour camera surroundings
+REALISM_RUNGS   ?= ideal gt_error lighting registration colour camera surroundings
 REALISM_EFFECTS  = $(if $(filter registration,$(1)),--registration $(GT_AUDIT_OUT)) \
   $(if $(filter colour,$(1)),--colour) $(if $(filter camera,$(1)),--blur --noise) \
   $(if $(filter surroundings,$(1)),--surroundings)
-REALISM_DESC = ideal=the twin as make twin renders it (the dataset's GT is the truth);gt_error=rendered at the GT audit's refined GT, started from and scored against the dataset's GT (the GT's error);registration=the colour image seen by the audit's colour camera (offset, scale, roll against the depth / GT camera);colour=the camera's colour response and the scan's colours (per-channel LUT fitted to the real objects' pixels);camera=blur and pixel noise fitted to the real frames (texture and optics blur; camera noise);surroundings=the real frames' background and clutter, colour and depth
+REALISM_DESC = ideal=the twin as make twin renders it (the dataset's GT is the truth);gt_error=rendered at the GT audit's refined GT, started from and scored against the dataset's GT (the GT's error);lighting=path-traced by mitsuba under the twin's lights (shadows, interreflection) instead of pyrender's rasterised shading;registration=the colour image seen by the audit's colour camera (offset, scale, roll against the depth / GT camera);colour=the camera's colour response and the scan's colours (per-channel LUT fitted to the real objects' pixels);camera=blur and pixel noise fitted to the real frames (texture and optics blur; camera noise);surroundings=the real frames' background and clutter, colour and depth
+# the twin the image effects start from: the path-traced one where the ladder has it
+REALISM_BASE  = $(REALISM_OUT)/$(if $(filter lighting,$(REALISM_RUNGS)),lighting,gt_error)
 REALISM_FIRST = $(firstword $(subst :, ,$(REALISM_FRAMES)))
 REALISM_LAST  = $(lastword $(subst :, ,$(REALISM_FRAMES)))
 
@@ -442,7 +462,7 @@ realism: build-release setup-venv ## the realism ladder on the real clips' frame
 	$(PY) -m render_scripts.realism report --runs $(RUNS)/realism --out results/realism.md \
 	  --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) --frames $$(($(REALISM_FIRST) + 1)):$(REALISM_LAST) \
 	  --methods $(subst $(space),$(comma),$(REALISM_METHODS)) --rungs "$(REALISM_DESC)" \
-	  $(foreach r,$(filter-out ideal gt_error,$(REALISM_RUNGS)),--fitted $(r)=$(REALISM_OUT)/$(r)) $(RS_ROOT_ARG) \
+	  $(foreach r,$(filter-out ideal gt_error lighting,$(REALISM_RUNGS)),--fitted $(r)=$(REALISM_OUT)/$(r)) $(RS_ROOT_ARG) \
 	  --note "# Realism ladder: twins of the real clips' frames against the real frames\n\nCommand: \`make realism\` (videos $(REALISM_VIDEOS), frames $(REALISM_FRAMES), medians over frames $$(($(REALISM_FIRST) + 1))–$(REALISM_LAST): the first is the start; objects $(call real_present,$(REAL_OBJECTS)); no relocalisation). Each rung is the one above plus one effect of the real frames, fitted per video on the real frames of $(REALISM_FRAMES); the same binary tracks every rung and the real frames in one run. A failed frame (more than 10 cm or 10 deg off, or one the tracker could not refine) counts as infinite in a median; a ratio is real / twin, so above 1 the twin is optimistic."
 
 realism-twins:
@@ -451,12 +471,15 @@ realism-twins:
 	  --out $(REALISM_OUT)/ideal $(RS_ROOT_ARG) --quiet || exit 1; done
 	$(PY) -m render_scripts.realism gt-twin --refined $(GT_AUDIT_OUT) --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) \
 	  --frames $(REALISM_FRAMES) --out $(REALISM_OUT)/gt_error $(RS_ROOT_ARG) --quiet
-	@rungs="$(filter-out ideal gt_error,$(REALISM_RUNGS))"; have=""; for r in $$rungs; do have="$$have $$r"; \
+	$(if $(filter lighting,$(REALISM_RUNGS)),$(PY) -m render_scripts.realism gt-twin --refined $(GT_AUDIT_OUT) \
+	  --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) --frames $(REALISM_FRAMES) --out $(REALISM_OUT)/lighting \
+	  --renderer mitsuba $(RS_ROOT_ARG) --quiet)
+	@rungs="$(filter-out ideal gt_error lighting,$(REALISM_RUNGS))"; have=""; for r in $$rungs; do have="$$have $$r"; \
 	  echo "realism: rung $$r"; \
 	  $(MAKE) --no-print-directory -s realism-effects RUNG=$$r HAVE="$$have" || exit 1; done
 
 realism-effects:
-	$(PY) -m render_scripts.realism effects --twin $(REALISM_OUT)/gt_error --out $(REALISM_OUT)/$(RUNG) \
+	$(PY) -m render_scripts.realism effects --twin $(REALISM_BASE) --out $(REALISM_OUT)/$(RUNG) \
 	  --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) --frames $(REALISM_FRAMES) \
 	  $(call REALISM_EFFECTS,$(HAVE)) $(RS_ROOT_ARG) --quiet
 

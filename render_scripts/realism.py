@@ -5,7 +5,7 @@
     python -m render_scripts.realism effects --twin work/realism/gt_error --out work/realism/registration \\
         --videos 0001 --frames 1:10 --registration work/gt_refined [--colour] [--blur] [--surroundings]
 
-``gt-twin`` renders the twin (:mod:`.twin`, its defaults) with every object at its *refined* GT
+``gt-twin`` renders the twin (:mod:`.twin`, its defaults; ``--renderer mitsuba`` path-traces its lights) with every object at its *refined* GT
 (:mod:`.gt_refine`, ``<refined>/<video>/NNNNNN-gt.json``: the audit's estimate of where the objects really are)
 and writes the *dataset's* GT into its ``-meta.mat`` and ``-box.txt``: a tracker started from and scored against
 that GT meets the dataset's GT error as it does on the real frames. It renders through a YCB root of links to the
@@ -115,14 +115,16 @@ def refined_root(root: Path, refined: Path, videos: list[str], frames: list[int]
     return out
 
 
-def gt_twin(root: Path, refined: Path, videos: list[str], frames: list[int], out: Path, quiet: bool) -> None:
+def gt_twin(root: Path, refined: Path, videos: list[str], frames: list[int], out: Path, quiet: bool,
+            renderer: str = "pyrender") -> None:
     """Render the twin at the refined GT and write the dataset's GT as its GT (module doc)."""
     from . import twin
     fake = refined_root(root, refined, videos, frames, out / "ycb_refined")
     spec = f"{frames[0]}:{frames[-1]}" if frames == list(range(frames[0], frames[-1] + 1)) else \
         ",".join(map(str, frames))
     for v in videos:
-        argv = ["--video", v, "--frames", spec, "--out", str(out), "--ycb-root", str(fake), "--force"]
+        argv = ["--video", v, "--frames", spec, "--out", str(out), "--ycb-root", str(fake), "--force",
+                "--renderer", renderer]
         if quiet:
             argv.append("--quiet")
         if twin.main(argv) != 0:
@@ -473,6 +475,38 @@ def report(runs: Path, rungs: list[tuple[str, str]], methods: list[tuple[str, st
     return text
 
 
+COMPARE_HEADER = "## The same runs against the GT audit's refined GT"
+
+
+def gt_compare(standard: Path, refined: Path, into: Path, frames: set[int] | None, note: str) -> str:
+    """Append to (or replace in) the Markdown file ``into`` a section that puts, per clip-object, method and mode,
+    the median errors against the dataset's GT (``standard``, the runs' own CSV) beside those against the refined
+    GT (``refined``, the same rows re-scored by ``pixtrack rescore --gt-refined``)."""
+    a, b = read_rows(standard), read_rows(refined)
+    every = {int(r["frame"]) for r in a}
+    frames = frames or every
+    groups = sorted({(r["method"], r["mode"]) for r in a})
+    lines = [COMPARE_HEADER, "", note, "",
+             "| video | object | method | mode | median ADD(-S) mm: dataset GT → refined GT | median rot deg | "
+             "median PRJ px | failed |", "|---|---|---|---|---|---|---|---|"]
+    for method, mode in groups:
+        ma = medians([r for r in a if (r["method"], r["mode"]) == (method, mode)], frames)
+        mb = medians([r for r in b if (r["method"], r["mode"]) == (method, mode)], frames)
+        for key in sorted(ma):
+            x, y = ma[key], mb.get(key)
+            if y is None:
+                raise ycb.DataError(f"{refined}: no rows of {key[0]} {key[1]} {method} {mode}")
+            cells = [f"{fmt(x[m])} → {fmt(y[m])}" for m, _, _ in MEASURES]
+            lines.append(f"| {key[0]} | {key[1]} | {method} | {mode} | " + " | ".join(cells)
+                         + f" | {x['failed']} → {y['failed']} |")
+    section = "\n".join(lines) + "\n"
+    text = into.read_text() if into.is_file() else ""
+    if COMPARE_HEADER in text:
+        text = text[:text.index(COMPARE_HEADER)].rstrip("\n") + "\n"
+    into.write_text(text + ("\n" if text else "") + section)
+    return section
+
+
 def summarise_fit(fit: dict) -> str:
     """One cell: what a rung's ``realism.json`` fitted, per video."""
     parts = []
@@ -503,6 +537,8 @@ def main(argv=None) -> int:
     sub = ap.add_subparsers(dest="cmd", required=True)
     g = sub.add_parser("gt-twin", help="the twin rendered at the refined GT, with the dataset's GT as its GT")
     g.add_argument("--refined", required=True, type=Path, help="refined GT folder (gt_refine refine --out)")
+    g.add_argument("--renderer", default="pyrender", choices=("pyrender", "mitsuba"),
+                   help="twin.py's renderer: mitsuba path-traces the twin's lights (shadows, interreflection)")
     e = sub.add_parser("effects", help="a twin with the real frames' effects added (module doc)")
     e.add_argument("--twin", required=True, type=Path, help="the twin root to start from")
     e.add_argument("--registration", type=Path, help="refined GT folder whose refine.json gives the registration")
@@ -518,6 +554,12 @@ def main(argv=None) -> int:
     r.add_argument("--fitted", action="append", default=[], metavar="RUNG=ROOT",
                    help="a rung's twin root whose realism.json is summarised in the table (repeatable)")
     r.add_argument("--note", default="", help="the report's opening (title, commands)")
+    c = sub.add_parser("gt-compare", help="a section of medians against the dataset's and the refined GT")
+    c.add_argument("--standard", required=True, type=Path, help="the runs' per-frame CSV (dataset GT)")
+    c.add_argument("--refined", required=True, type=Path, help="the same rows re-scored against the refined GT")
+    c.add_argument("--into", required=True, type=Path, help="Markdown file to append the section to (replaced)")
+    c.add_argument("--note", default="", help="the section's first paragraph")
+    c.add_argument("--frames", help="frames the medians take (default: every frame of the rows)")
     for p in (g, e, r):
         p.add_argument("--videos", required=True, help="videos, comma-separated")
         p.add_argument("--frames", required=True, help="'a:b' inclusive or 'a,b,c'")
@@ -527,6 +569,9 @@ def main(argv=None) -> int:
         p.add_argument("--quiet", action="store_true")
     a = ap.parse_args(argv)
     try:
+        if a.cmd == "gt-compare":
+            gt_compare(a.standard, a.refined, a.into, set(parse_frames(a.frames)) if a.frames else None, a.note)
+            return 0
         root = ycb.find_ycb_root(a.ycb_root)
         videos, frames = a.videos.split(","), parse_frames(a.frames)
         if a.cmd == "report":
@@ -538,7 +583,7 @@ def main(argv=None) -> int:
                 fitted[rung] = summarise_fit(_read_json(Path(rootdir) / "realism.json"))
             report(a.runs, rungs, methods, set(frames), a.out, a.note.replace("\\n", "\n"), fitted)
         elif a.cmd == "gt-twin":
-            gt_twin(root, a.refined, videos, frames, a.out, a.quiet)
+            gt_twin(root, a.refined, videos, frames, a.out, a.quiet, a.renderer)
         else:
             effects(root, a.twin, a.out, videos, frames, a.registration, a.colour, a.blur, a.noise, a.surroundings,
                     a.quiet)

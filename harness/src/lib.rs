@@ -17,6 +17,7 @@ pub mod clips_report;
 pub mod demo;
 pub mod depth_gaps;
 pub mod error;
+pub mod gt_refined;
 pub mod hold;
 pub mod inspect;
 pub mod keyframes;

@@ -22,6 +22,10 @@ pub struct Args {
     /// YCB root (evaluation points, cameras). Default: $YCB_ROOT, else ../shared/ycb.
     #[arg(long)]
     pub ycb_root: Option<PathBuf>,
+    /// Score against a refined GT instead of the rows' own (the dataset's): the folder of `make gt-audit`
+    /// (`<dir>/<video>/NNNNNN-gt.json`). A row whose frame it lacks is an error.
+    #[arg(long)]
+    pub gt_refined: Option<PathBuf>,
 }
 
 /// Re-scores the CSV.
@@ -68,10 +72,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let protocol =
         harness::run_protocol::read_protocol(&harness::provenance::run_dir_of(&args.input))?.unwrap_or_default();
+    let refined = args
+        .gt_refined
+        .as_deref()
+        .map(harness::gt_refined::RefinedGt::open)
+        .transpose()?;
+    let refined_gt = |r: &harness::records::FrameRecord| -> harness::Result<geometry::Pose> {
+        refined
+            .as_ref()
+            .expect("only called with a refined GT")
+            .pose(&r.video, r.frame, &r.object)
+    };
     let src = harness::rescore::Sources {
         tree: &tree,
         camera: &camera,
-        gt: None,
+        gt: refined
+            .is_some()
+            .then_some(&refined_gt as &dyn Fn(&harness::records::FrameRecord) -> harness::Result<geometry::Pose>),
         protocol,
     };
     let out = harness::rescore::rescore(&rows, &src)?;
