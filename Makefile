@@ -449,16 +449,19 @@ REALISM_RUNGS   ?= ideal gt_error lighting registration colour camera surroundin
 REALISM_EFFECTS  = $(if $(filter registration,$(1)),--registration $(GT_AUDIT_OUT)) \
   $(if $(filter colour,$(1)),--colour) $(if $(filter camera,$(1)),--blur --noise) \
   $(if $(filter surroundings,$(1)),--surroundings)
-REALISM_DESC = ideal=the twin as make twin renders it (the dataset's GT is the truth);gt_error=rendered at the GT audit's refined GT, started from and scored against the dataset's GT (the GT's error);lighting=path-traced by mitsuba under the twin's lights (shadows, interreflection) instead of pyrender's rasterised shading;registration=the colour image seen by the audit's colour camera (offset, scale, roll against the depth / GT camera);colour=the camera's colour response and the scan's colours (per-channel LUT fitted to the real objects' pixels);camera=blur and pixel noise fitted to the real frames (texture and optics blur; camera noise);surroundings=the real frames' background and clutter, colour and depth
+REALISM_DESC = ideal=the twin as make twin renders it (the dataset's GT is the truth);gt_error=rendered at the GT audit's refined GT, started from and scored against the dataset's GT (the GT's error);lighting=path-traced by mitsuba under the twin's lights (shadows, interreflection) instead of pyrender's rasterised shading;registration=the colour image seen by the audit's colour camera (offset, scale, roll against the depth / GT camera);colour=the camera's colour response and the scan's colours (per-channel LUT fitted to the real objects' pixels);camera=blur and pixel noise fitted to the real frames (texture and optics blur, camera noise);surroundings=the real frames' background and clutter, colour and depth
 # the twin the image effects start from: the path-traced one where the ladder has it
 REALISM_BASE  = $(REALISM_OUT)/$(if $(filter lighting,$(REALISM_RUNGS)),lighting,gt_error)
 REALISM_FIRST = $(firstword $(subst :, ,$(REALISM_FRAMES)))
 REALISM_LAST  = $(lastword $(subst :, ,$(REALISM_FRAMES)))
 
-.PHONY: realism realism-twins realism-runs
+.PHONY: realism realism-twins realism-runs realism-report
 realism: build-release setup-venv ## the realism ladder on the real clips' frames -> results/realism.md (needs make gt-audit)
 	@$(MAKE) --no-print-directory realism-twins
 	@$(MAKE) --no-print-directory realism-runs REAL_PRESENT="$(call real_present,$(REAL_OBJECTS))"
+	@$(MAKE) --no-print-directory realism-report
+
+realism-report: ## the realism ladder's table from the runs of make realism -> results/realism.md
 	$(PY) -m render_scripts.realism report --runs $(RUNS)/realism --out results/realism.md \
 	  --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) --frames $$(($(REALISM_FIRST) + 1)):$(REALISM_LAST) \
 	  --methods $(subst $(space),$(comma),$(REALISM_METHODS)) --rungs "$(REALISM_DESC)" \

@@ -425,19 +425,28 @@ def report(runs: Path, rungs: list[tuple[str, str]], methods: list[tuple[str, st
     keys = sorted(med[("real", *methods[0])])
     names = [r for r, _ in rungs]
     lines = [note, ""]
-    lines += ["## The rungs", "", "| rung | what the twin gains | fitted per video |", "|---|---|---|"]
+    lines += ["## The rungs", "", "| rung | what the twin gains | fitted per video (what this rung adds) |",
+              "|---|---|---|"]
+    seen: dict[str, list[str]] = {}
     for r, desc in rungs:
-        lines.append(f"| {r} | {desc} | {fitted.get(r, '')} |")
+        cell = []
+        for v, bits in fitted.get(r, {}).items():
+            new = [b for b in bits if b not in seen.get(v, [])]
+            seen[v] = bits
+            if new:
+                cell.append(f"{v}: " + "; ".join(new))
+        lines.append(f"| {r} | {desc} | {'<br>'.join(cell)} |")
     lines.append("")
     # the summary: per rung and method, how far the twin's medians are from the real ones
     lines += ["## Summary: twin / real agreement per rung", "",
               "Per method: the geometric mean over the clip-objects of real / twin median ADD(-S) (both finite), "
               "how many clip-objects are within 2x (0.5 <= ratio <= 2, failures equal on both counting as agreement), "
-              "and the share of the ideal twin's log gap closed (1 - mean |log ratio| / that of the ideal twin).",
+              "and the share of the ideal twin's log gap closed (1 - mean |log ratio| / that of the ideal twin) with, "
+              "in brackets, this rung's own share (the change from the rung above, in points).",
               "", "| rung | " + " | ".join(f"{m} {md}: geo-mean real/twin ADD, within 2x, gap closed"
                                            for m, md in methods) + " |",
               "|---|" + "---|" * len(methods)]
-    base_gap = {}
+    base_gap, prev_closed = {}, {}
     for r in names:
         cells = []
         for method, mode in methods:
@@ -449,7 +458,10 @@ def report(runs: Path, rungs: list[tuple[str, str]], methods: list[tuple[str, st
             gap = float(np.mean(np.abs(np.log(fin)))) if fin else float("nan")
             base_gap.setdefault((method, mode), gap)
             closed = 1 - gap / base_gap[(method, mode)] if base_gap[(method, mode)] > 0 else float("nan")
-            cells.append(f"{fmt_ratio(gm)}, {within}/{len(rat)}, " + ("–" if np.isnan(closed) else f"{closed:+.0%}"))
+            step = closed - prev_closed.get((method, mode), 0.0)
+            prev_closed[(method, mode)] = closed
+            cells.append(f"{fmt_ratio(gm)}, {within}/{len(rat)}, "
+                         + ("–" if np.isnan(closed) else f"{closed:+.0%} ({100 * step:+.0f})"))
         lines.append(f"| {r} | " + " | ".join(cells) + " |")
     lines.append("")
     for m, label, unit in MEASURES:
@@ -507,9 +519,9 @@ def gt_compare(standard: Path, refined: Path, into: Path, frames: set[int] | Non
     return section
 
 
-def summarise_fit(fit: dict) -> str:
-    """One cell: what a rung's ``realism.json`` fitted, per video."""
-    parts = []
+def summarise_fit(fit: dict) -> dict[str, list[str]]:
+    """What a rung's ``realism.json`` fitted: per video, one phrase per effect."""
+    parts = {}
     for v, p in sorted(fit.items()):
         bits = []
         if "registration" in p:
@@ -527,8 +539,8 @@ def summarise_fit(fit: dict) -> str:
                         f"/{p['noise_twin_real'][1]:.2f})")
         if "surroundings" in p:
             bits.append(p["surroundings"])
-        parts.append(f"{v}: " + "; ".join(bits))
-    return "<br>".join(parts)
+        parts[v] = bits
+    return parts
 
 
 def main(argv=None) -> int:

@@ -96,7 +96,8 @@ fn object_pose(o: &serde_json::Value, field: &str) -> std::result::Result<Pose, 
         .ok_or_else(|| format!("{field} is not a 4 x 4 array of numbers"))?;
     let r = Matrix3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);
     let t = Vector3::new(m[3], m[7], m[11]);
-    if (r.transpose() * r - Matrix3::identity()).abs().max() > 1e-6 {
+    // the files hold 8 significant digits: R^T R is the identity to about 1e-6
+    if (r.transpose() * r - Matrix3::identity()).abs().max() > 1e-4 {
         return Err(format!("{field}: not a rotation"));
     }
     Ok(geometry::pose_from_rt(r, t))

@@ -92,6 +92,6 @@ def test_ladder_report_ratios_and_gap_closed(tmp_path):
     rows = {line.split("|")[1].strip(): line for line in text.splitlines() if line.startswith("| ")}
     # real median 20; ideal 1 (ratio 20); better 10 (ratio 2); lost: every frame failed (infinite, ratio 0)
     assert "| 0001 | 003_cracker_box | pixtrack | rgb | 20.0 | 1.00 (20) | 10.0 (2.00) | ∞ (0, 3 failed) |" in text
-    assert "20, 0/1, +0%" in rows["ideal"]
-    assert "2.00, 1/1, +77%" in rows["better"]                      # 1 - log 2 / log 20
+    assert "20, 0/1, +0% (+0)" in rows["ideal"]
+    assert "2.00, 1/1, +77% (+77)" in rows["better"]                      # 1 - log 2 / log 20
     assert "| lost | –, 0/1, – |" in text
