@@ -455,17 +455,38 @@ REALISM_BASE  = $(REALISM_OUT)/$(if $(filter lighting,$(REALISM_RUNGS)),lighting
 REALISM_FIRST = $(firstword $(subst :, ,$(REALISM_FRAMES)))
 REALISM_LAST  = $(lastword $(subst :, ,$(REALISM_FRAMES)))
 
-.PHONY: realism realism-twins realism-runs realism-report
+.PHONY: realism realism-twins realism-runs realism-side realism-report
 realism: build-release setup-venv ## the realism ladder on the real clips' frames -> results/realism.md (needs make gt-audit)
 	@$(MAKE) --no-print-directory realism-twins
 	@$(MAKE) --no-print-directory realism-runs REAL_PRESENT="$(call real_present,$(REAL_OBJECTS))"
+	@$(MAKE) --no-print-directory realism-side REAL_PRESENT="$(call real_present,$(REAL_OBJECTS))"
 	@$(MAKE) --no-print-directory realism-report
+
+# Two variants off the ladder, each changing one thing: the registration rung with the registration as one image
+# shift (no scale, no roll), and the real frames tracked with the audit's colour camera (K_colour) as the camera.
+REALISM_SIDE_METHODS ?= pixtrack:rgb pixtrack:rgbd
+REALISM_SIDE = registration_shift=$(subst $(space),$(comma),$(REALISM_SIDE_METHODS))=registration: the colour registration as the one image shift it makes where the objects are, without its scale and roll
+REALISM_SIDE_REAL = real_colour_camera=$(subst $(space),$(comma),$(REALISM_SIDE_METHODS))=real: the real frames with the audit's colour camera (K_colour: focal lengths and principal point) as their camera in meta.mat
+realism-side:
+	$(PY) -m render_scripts.realism effects --twin $(REALISM_BASE) --out $(REALISM_OUT)/registration_shift \
+	  --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) --frames $(REALISM_FRAMES) --registration $(GT_AUDIT_OUT) \
+	  --registration-shift-only $(RS_ROOT_ARG) --quiet
+	$(PY) -m render_scripts.realism colour-camera --refined $(GT_AUDIT_OUT) --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) \
+	  --frames $(REALISM_FRAMES) --out $(REALISM_OUT)/real_colour_camera $(RS_ROOT_ARG)
+	@for r in registration_shift real_colour_camera; do for mm in $(REALISM_SIDE_METHODS); do \
+	  m=$${mm%%:*}; mode=$${mm##*:}; echo "realism: $$r $$m $$mode"; \
+	  $(PIXTRACK) eval --method $$m --dataset $(REALISM_OUT)/$$r --objects $(subst $(space),$(comma),$(REAL_PRESENT)) \
+	    --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) --frames $(REALISM_FRAMES) --mode $$mode --reloc none \
+	    --python $(PY) --out $(RUNS)/realism/$$r/$${m}_$$mode $(REUSE) > /dev/null || exit 1; \
+	done; done
 
 realism-report: ## the realism ladder's table from the runs of make realism -> results/realism.md
 	$(PY) -m render_scripts.realism report --runs $(RUNS)/realism --out results/realism.md \
 	  --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) --frames $$(($(REALISM_FIRST) + 1)):$(REALISM_LAST) \
 	  --methods $(subst $(space),$(comma),$(REALISM_METHODS)) --rungs "$(REALISM_DESC)" \
 	  $(foreach r,$(filter-out ideal gt_error lighting,$(REALISM_RUNGS)),--fitted $(r)=$(REALISM_OUT)/$(r)) $(RS_ROOT_ARG) \
+	  $(if $(wildcard $(RUNS)/realism/registration_shift),--side "$(REALISM_SIDE)") \
+	  $(if $(wildcard $(RUNS)/realism/real_colour_camera),--side "$(REALISM_SIDE_REAL)") \
 	  --note "# Realism ladder: twins of the real clips' frames against the real frames\n\nCommand: \`make realism\` (videos $(REALISM_VIDEOS), frames $(REALISM_FRAMES), medians over frames $$(($(REALISM_FIRST) + 1))–$(REALISM_LAST): the first is the start; objects $(call real_present,$(REAL_OBJECTS)); no relocalisation). Each rung is the one above plus one effect of the real frames, fitted per video on the real frames of $(REALISM_FRAMES); the same binary tracks every rung and the real frames in one run. A failed frame (more than 10 cm or 10 deg off, or one the tracker could not refine) counts as infinite in a median; a ratio is real / twin, so above 1 the twin is optimistic."
 
 realism-twins:

@@ -11,13 +11,19 @@ and writes the *dataset's* GT into its ``-meta.mat`` and ``-box.txt``: a tracker
 that GT meets the dataset's GT error as it does on the real frames. It renders through a YCB root of links to the
 real one whose ``poses/`` carry the refined poses of the refined frames (under ``<out>/ycb_refined``).
 
+``colour-camera`` writes the real clips with the audit's colour camera (``K_colour``) as their camera in
+``-meta.mat`` (the rest links to the real files): a tracker of the colour image then projects with the colour
+camera's focal lengths and principal point instead of the depth / GT camera's.
+
 ``effects`` writes a twin root whose colour (and, with ``--surroundings``, depth) images are those of ``--twin``
 with effects of the real frames added, in this order, each fitted per video against the real frames
 (``<ycb-root>/data/<video>``) of ``--frames``:
 
 * ``--registration DIR``: the colour image is seen by the colour camera of the audit's colour-depth registration
   (``DIR/<video>/refine.json``): colour pixel = :func:`gt_refine.colour_pixels` of the depth / GT pixel, so
-  the colour image no longer lines up with the depth, the labels and the GT, as on the real clips;
+  the colour image no longer lines up with the depth, the labels and the GT, as on the real clips
+  (``--registration-shift-only``: the registration as the one image shift it makes where the objects are, without
+  its scale and roll);
 * ``--colour``: the camera's colour response (white balance, gamma, the scanned texture's colours): per channel, a
   monotone look-up table that maps the twin's grey levels on the objects to the real ones' (quantile matching
   over the objects' pixels where the twin's and the real label agree, eroded by 2 px);
@@ -230,7 +236,8 @@ def add_noise(img: np.ndarray, draw: np.ndarray, sigma: float) -> np.ndarray:
 
 
 def effects(root: Path, twin: Path, out: Path, videos: list[str], frames: list[int], registration: Path | None,
-            colour: bool, do_blur: bool, noise: bool, surroundings: bool, quiet: bool) -> dict:
+            colour: bool, do_blur: bool, noise: bool, surroundings: bool, quiet: bool,
+            shift_only: bool = False) -> dict:
     """Write the effects' twin (module doc); returns the fitted parameters per video."""
     import cv2
     from scipy.io import loadmat
@@ -262,6 +269,12 @@ def effects(root: Path, twin: Path, out: Path, videos: list[str], frames: list[i
             rg = rec.get("colour_registration")
             if rg is None:
                 raise ycb.DataError(f"{registration / v / 'refine.json'}: missing field 'colour_registration'")
+            if shift_only:
+                # the registration as one image shift where the objects are: no scale, no roll
+                if "mean_shift_at_objects_px" not in rg:
+                    raise ycb.DataError(f"{registration / v / 'refine.json'}: missing field "
+                                        "'colour_registration.mean_shift_at_objects_px'")
+                rg = {"offset_px": rg["mean_shift_at_objects_px"], "scale": 0.0, "roll_deg": 0.0}
             reg = [rg["offset_px"][0], rg["offset_px"][1], rg["scale"], np.radians(rg["roll_deg"])]
             mx, my = registration_maps(K, reg, (h, w))
             cols = [cv2.remap(c, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE) for c in cols]
@@ -413,10 +426,11 @@ def fmt_ratio(x: float) -> str:
 
 
 def report(runs: Path, rungs: list[tuple[str, str]], methods: list[tuple[str, str]], frames: set[int],
-           out: Path, note: str, fitted: dict) -> str:
+           out: Path, note: str, fitted: dict, side: list[tuple[str, str, str]] = ()) -> str:
     """The realism ladder (``results/realism.md``) from the runs ``<runs>/<rung>/<method>_<mode>/frames.csv``:
     rung ``real`` the real frames, the first other rung the ideal twin, every next one the one before plus one
-    effect."""
+    effect. ``side``: variants off the ladder, ``(name, method:mode,..., description)``, each shown beside the real
+    frames and the ladder rung named first in its description (``rung: ...``)."""
     med = {}
     for rung, _ in [("real", "")] + rungs:
         for method, mode in methods:
@@ -482,9 +496,61 @@ def report(runs: Path, rungs: list[tuple[str, str]], methods: list[tuple[str, st
                 fails = f", {rv['failed']} failed" if rv["failed"] else ""
                 lines.append(f"| {v} | {o} | {method} | {mode} | {fmt(rv[m])}{fails} | " + " | ".join(cells) + " |")
         lines.append("")
+    if side:
+        lines += ["## Variants off the ladder", "",
+                  "Each beside the real frames and the rung it changes; median ADD(-S) mm / median PRJ px "
+                  "(real / variant).", ""]
+        for name, meths, desc in side:
+            base = desc.split(":", 1)[0].strip()
+            lines += [f"**{name}**: {desc}", "",
+                      f"| video | object | method | mode | real | {base} | {name} |", "|---|---|---|---|---|---|---|"]
+            for mm in meths.split(","):
+                method, mode = mm.split(":")
+                sv = medians(read_rows(runs / name / f"{method}_{mode}" / "frames.csv"), frames)
+                bv = med.get((base, method, mode)) or medians(
+                    read_rows(runs / base / f"{method}_{mode}" / "frames.csv"), frames)
+                rv = med.get(("real", method, mode)) or medians(
+                    read_rows(runs / "real" / f"{method}_{mode}" / "frames.csv"), frames)
+                for key in sorted(rv):
+                    def cell(x):
+                        return (f"{fmt(x['add'])} / {fmt(x['prj_px'])} "
+                                f"({fmt_ratio(ratio(rv[key]['add'], x['add']))})") if x else "–"
+                    lines.append(f"| {key[0]} | {key[1]} | {method} | {mode} | {fmt(rv[key]['add'])} / "
+                                 f"{fmt(rv[key]['prj_px'])} | {cell(bv.get(key))} | {cell(sv.get(key))} |")
+            lines.append("")
     text = "\n".join(lines) + "\n"
     out.write_text(text)
     return text
+
+
+def colour_camera_clips(root: Path, refined: Path, videos: list[str], frames: list[int], out: Path) -> None:
+    """The real clips with the GT audit's colour camera as their camera: every file a link to the real one but
+    ``-meta.mat``, whose ``intrinsic_matrix`` is the refined ``K_colour`` (the roll, a few tenths of a degree, is
+    left out); the GT poses stay the dataset's."""
+    from scipy.io import loadmat, savemat
+    for d in ("image_sets", "models"):
+        link = out / d
+        out.mkdir(parents=True, exist_ok=True)
+        if not link.exists():
+            link.symlink_to((root / d).resolve())
+    for v in videos:
+        src, dst = root / "data" / v, out / "data" / v
+        dst.mkdir(parents=True, exist_ok=True)
+        for f in frames:
+            stem = f"{f:06d}"
+            rec = _read_json(refined / v / f"{stem}-gt.json")
+            if "K_colour" not in rec:
+                raise ycb.DataError(f"{refined / v / (stem + '-gt.json')}: missing field 'K_colour'")
+            for suffix in SUFFIXES:
+                if suffix == "-meta.mat":
+                    continue
+                link = dst / f"{stem}{suffix}"
+                if link.is_symlink() or link.exists():
+                    link.unlink()
+                link.symlink_to((src / f"{stem}{suffix}").resolve())
+            meta = {k: val for k, val in loadmat(src / f"{stem}-meta.mat").items() if not k.startswith("__")}
+            meta["intrinsic_matrix"] = np.asarray(rec["K_colour"], float)
+            savemat(dst / f"{stem}-meta.mat", meta, do_compression=False)
 
 
 COMPARE_HEADER = "## The same runs against the GT audit's refined GT"
@@ -554,6 +620,8 @@ def main(argv=None) -> int:
     e = sub.add_parser("effects", help="a twin with the real frames' effects added (module doc)")
     e.add_argument("--twin", required=True, type=Path, help="the twin root to start from")
     e.add_argument("--registration", type=Path, help="refined GT folder whose refine.json gives the registration")
+    e.add_argument("--registration-shift-only", action="store_true",
+                   help="the registration as one image shift where the objects are (no scale, no roll)")
     e.add_argument("--colour", action="store_true", help="fit and apply the colour response")
     e.add_argument("--blur", action="store_true", help="fit and apply a Gaussian blur")
     e.add_argument("--noise", action="store_true", help="fit and add pixel noise (camera noise)")
@@ -566,13 +634,17 @@ def main(argv=None) -> int:
     r.add_argument("--fitted", action="append", default=[], metavar="RUNG=ROOT",
                    help="a rung's twin root whose realism.json is summarised in the table (repeatable)")
     r.add_argument("--note", default="", help="the report's opening (title, commands)")
+    r.add_argument("--side", action="append", default=[], metavar="NAME=METHOD:MODE,...=RUNG: DESCRIPTION",
+                   help="a variant off the ladder, shown beside the real frames and RUNG (repeatable)")
+    k = sub.add_parser("colour-camera", help="the real clips with the audit's colour camera as their camera")
+    k.add_argument("--refined", required=True, type=Path, help="refined GT folder (gt_refine refine --out)")
     c = sub.add_parser("gt-compare", help="a section of medians against the dataset's and the refined GT")
     c.add_argument("--standard", required=True, type=Path, help="the runs' per-frame CSV (dataset GT)")
     c.add_argument("--refined", required=True, type=Path, help="the same rows re-scored against the refined GT")
     c.add_argument("--into", required=True, type=Path, help="Markdown file to append the section to (replaced)")
     c.add_argument("--note", default="", help="the section's first paragraph")
     c.add_argument("--frames", help="frames the medians take (default: every frame of the rows)")
-    for p in (g, e, r):
+    for p in (g, e, r, k):
         p.add_argument("--videos", required=True, help="videos, comma-separated")
         p.add_argument("--frames", required=True, help="'a:b' inclusive or 'a,b,c'")
         p.add_argument("--out", required=True, type=Path,
@@ -584,7 +656,6 @@ def main(argv=None) -> int:
         if a.cmd == "gt-compare":
             gt_compare(a.standard, a.refined, a.into, set(parse_frames(a.frames)) if a.frames else None, a.note)
             return 0
-        root = ycb.find_ycb_root(a.ycb_root)
         videos, frames = a.videos.split(","), parse_frames(a.frames)
         if a.cmd == "report":
             rungs = [tuple(x.split("=", 1)) for x in a.rungs.split(";") if x]
@@ -593,12 +664,17 @@ def main(argv=None) -> int:
             for spec in a.fitted:
                 rung, rootdir = spec.split("=", 1)
                 fitted[rung] = summarise_fit(_read_json(Path(rootdir) / "realism.json"))
-            report(a.runs, rungs, methods, set(frames), a.out, a.note.replace("\\n", "\n"), fitted)
+            side = [tuple(x.split("=", 2)) for x in a.side]
+            report(a.runs, rungs, methods, set(frames), a.out, a.note.replace("\\n", "\n"), fitted, side)
+        elif a.cmd == "colour-camera":
+            colour_camera_clips(ycb.find_ycb_root(a.ycb_root), a.refined, videos, frames, a.out)
         elif a.cmd == "gt-twin":
+            root = ycb.find_ycb_root(a.ycb_root)
             gt_twin(root, a.refined, videos, frames, a.out, a.quiet, a.renderer)
         else:
+            root = ycb.find_ycb_root(a.ycb_root)
             effects(root, a.twin, a.out, videos, frames, a.registration, a.colour, a.blur, a.noise, a.surroundings,
-                    a.quiet)
+                    a.quiet, a.registration_shift_only)
     except ycb.DataError as err:
         print(f"realism: {err}", file=sys.stderr)
         return 2
