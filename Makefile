@@ -466,14 +466,15 @@ realism: build-release setup-venv ## the realism ladder on the real clips' frame
 # shift (no scale, no roll), and the real frames tracked with the audit's colour camera (K_colour) as the camera.
 REALISM_SIDE_METHODS ?= pixtrack:rgb pixtrack:rgbd
 REALISM_SIDE = registration_shift=$(subst $(space),$(comma),$(REALISM_SIDE_METHODS))=registration: the colour registration as the one image shift it makes where the objects are, without its scale and roll
-REALISM_SIDE_REAL = real_colour_camera=$(subst $(space),$(comma),$(REALISM_SIDE_METHODS))=real: the real frames with the audit's colour camera (K_colour: focal lengths and principal point) as their camera in meta.mat
+REALISM_SIDE_REAL = real_colour_camera=pixtrack:rgb=real: the real frames with the audit's colour camera (K_colour: focal lengths and principal point) as their camera in meta.mat (RGB only: the depth stays in the depth camera)
 realism-side:
 	$(PY) -m render_scripts.realism effects --twin $(REALISM_BASE) --out $(REALISM_OUT)/registration_shift \
 	  --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) --frames $(REALISM_FRAMES) --registration $(GT_AUDIT_OUT) \
 	  --registration-shift-only $(RS_ROOT_ARG) --quiet
 	$(PY) -m render_scripts.realism colour-camera --refined $(GT_AUDIT_OUT) --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) \
 	  --frames $(REALISM_FRAMES) --out $(REALISM_OUT)/real_colour_camera $(RS_ROOT_ARG)
-	@for r in registration_shift real_colour_camera; do for mm in $(REALISM_SIDE_METHODS); do \
+	@for r in registration_shift real_colour_camera; do \
+	  ms="$(REALISM_SIDE_METHODS)"; [ $$r = registration_shift ] || ms=pixtrack:rgb; for mm in $$ms; do \
 	  m=$${mm%%:*}; mode=$${mm##*:}; echo "realism: $$r $$m $$mode"; \
 	  $(PIXTRACK) eval --method $$m --dataset $(REALISM_OUT)/$$r --objects $(subst $(space),$(comma),$(REAL_PRESENT)) \
 	    --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) --frames $(REALISM_FRAMES) --mode $$mode --reloc none \

@@ -502,8 +502,10 @@ def report(runs: Path, rungs: list[tuple[str, str]], methods: list[tuple[str, st
                   "(real / variant).", ""]
         for name, meths, desc in side:
             base = desc.split(":", 1)[0].strip()
+            own = base != "real"
             lines += [f"**{name}**: {desc}", "",
-                      f"| video | object | method | mode | real | {base} | {name} |", "|---|---|---|---|---|---|---|"]
+                      f"| video | object | method | mode | real | " + (f"{base} | " if own else "") + f"{name} |",
+                      "|---|---|---|---|---|" + ("---|" if own else "") + "---|"]
             for mm in meths.split(","):
                 method, mode = mm.split(":")
                 sv = medians(read_rows(runs / name / f"{method}_{mode}" / "frames.csv"), frames)
@@ -516,7 +518,8 @@ def report(runs: Path, rungs: list[tuple[str, str]], methods: list[tuple[str, st
                         return (f"{fmt(x['add'])} / {fmt(x['prj_px'])} "
                                 f"({fmt_ratio(ratio(rv[key]['add'], x['add']))})") if x else "–"
                     lines.append(f"| {key[0]} | {key[1]} | {method} | {mode} | {fmt(rv[key]['add'])} / "
-                                 f"{fmt(rv[key]['prj_px'])} | {cell(bv.get(key))} | {cell(sv.get(key))} |")
+                                 f"{fmt(rv[key]['prj_px'])} | " + (f"{cell(bv.get(key))} | " if own else "")
+                                 + f"{cell(sv.get(key))} |")
             lines.append("")
     text = "\n".join(lines) + "\n"
     out.write_text(text)
