@@ -452,32 +452,33 @@ def report(runs: Path, rungs: list[tuple[str, str]], methods: list[tuple[str, st
         lines.append(f"| {r} | {desc} | {'<br>'.join(cell)} |")
     lines.append("")
     # the summary: per rung and method, how far the twin's medians are from the real ones
-    lines += ["## Summary: twin / real agreement per rung", "",
-              "Per method: the geometric mean over the clip-objects of real / twin median ADD(-S) (both finite), "
-              "how many clip-objects are within 2x (0.5 <= ratio <= 2, failures equal on both counting as agreement), "
-              "and the share of the ideal twin's log gap closed (1 - mean |log ratio| / that of the ideal twin) with, "
-              "in brackets, this rung's own share (the change from the rung above, in points).",
-              "", "| rung | " + " | ".join(f"{m} {md}: geo-mean real/twin ADD, within 2x, gap closed"
-                                           for m, md in methods) + " |",
-              "|---|" + "---|" * len(methods)]
-    base_gap, prev_closed = {}, {}
-    for r in names:
-        cells = []
-        for method, mode in methods:
-            rat = [ratio(med[("real", method, mode)][k]["add"], med[(r, method, mode)][k]["add"]) for k in keys
-                   if k in med[(r, method, mode)]]
-            fin = [x for x in rat if np.isfinite(x) and x > 0]
-            gm = float(np.exp(np.mean(np.log(fin)))) if fin else float("nan")
-            within = sum(1 for x in rat if 0.5 <= x <= 2)
-            gap = float(np.mean(np.abs(np.log(fin)))) if fin else float("nan")
-            base_gap.setdefault((method, mode), gap)
-            closed = 1 - gap / base_gap[(method, mode)] if base_gap[(method, mode)] > 0 else float("nan")
-            step = closed - prev_closed.get((method, mode), 0.0)
-            prev_closed[(method, mode)] = closed
-            cells.append(f"{fmt_ratio(gm)}, {within}/{len(rat)}, "
-                         + ("–" if np.isnan(closed) else f"{closed:+.0%} ({100 * step:+.0f})"))
-        lines.append(f"| {r} | " + " | ".join(cells) + " |")
-    lines.append("")
+    for m, label, _ in MEASURES:
+        lines += [f"## Summary: twin / real agreement per rung, median {label}", "",
+                  f"Per method: the geometric mean over the clip-objects of real / twin median {label} (both finite), "
+                  "how many clip-objects are within 2x (0.5 <= ratio <= 2, failures equal on both counting as "
+                  "agreement), and the share of the ideal twin's log gap closed (1 - mean |log ratio| / that of the "
+                  "ideal twin) with, in brackets, this rung's own share (the change from the rung above, in points).",
+                  "", "| rung | " + " | ".join(f"{me} {md}: geo-mean real/twin, within 2x, gap closed"
+                                               for me, md in methods) + " |",
+                  "|---|" + "---|" * len(methods)]
+        base_gap, prev_closed = {}, {}
+        for r in names:
+            cells = []
+            for method, mode in methods:
+                rat = [ratio(med[("real", method, mode)][k][m], med[(r, method, mode)][k][m]) for k in keys
+                       if k in med[(r, method, mode)]]
+                fin = [x for x in rat if np.isfinite(x) and x > 0]
+                gm = float(np.exp(np.mean(np.log(fin)))) if fin else float("nan")
+                within = sum(1 for x in rat if 0.5 <= x <= 2)
+                gap = float(np.mean(np.abs(np.log(fin)))) if fin else float("nan")
+                base_gap.setdefault((method, mode), gap)
+                closed = 1 - gap / base_gap[(method, mode)] if base_gap[(method, mode)] > 0 else float("nan")
+                step = closed - prev_closed.get((method, mode), 0.0)
+                prev_closed[(method, mode)] = closed
+                cells.append(f"{fmt_ratio(gm)}, {within}/{len(rat)}, "
+                             + ("–" if np.isnan(closed) else f"{closed:+.0%} ({100 * step:+.0f})"))
+            lines.append(f"| {r} | " + " | ".join(cells) + " |")
+        lines.append("")
     for m, label, unit in MEASURES:
         lines += [f"## Median {label} ({unit}) per clip-object: real, and each rung's twin (real / twin)", "",
                   "| video | object | method | mode | real | " + " | ".join(names) + " |",

@@ -89,7 +89,8 @@ def test_ladder_report_ratios_and_gap_closed(tmp_path):
     _run(runs / "lost" / "pixtrack_rgb", [0, None, None, None])
     text = realism.report(runs, [("ideal", "the twin"), ("better", "+ one effect"), ("lost", "+ another")],
                           [("pixtrack", "rgb")], {2, 3, 4}, tmp_path / "realism.md", "# ladder", {})
-    rows = {line.split("|")[1].strip(): line for line in text.splitlines() if line.startswith("| ")}
+    summary = text[:text.index("## Summary: twin / real agreement per rung, median rot")]
+    rows = {line.split("|")[1].strip(): line for line in summary.splitlines() if line.startswith("| ")}
     # real median 20; ideal 1 (ratio 20); better 10 (ratio 2); lost: every frame failed (infinite, ratio 0)
     assert "| 0001 | 003_cracker_box | pixtrack | rgb | 20.0 | 1.00 (20) | 10.0 (2.00) | ∞ (0, 3 failed) |" in text
     assert "20, 0/1, +0% (+0)" in rows["ideal"]
