@@ -331,7 +331,8 @@ fn eval_with_occluders_takes_another_objects_run_of_the_same_protocol() {
 }
 
 /// `results/real.md` is a pure function of the committed per-frame CSVs: `pixtrack table --clips` on them gives
-/// every table line of it again (the `Code:` line says which binary tabulated it, so it is left out).
+/// every table line of it again (the `Code:` line says which binary tabulated it, so it is left out). Its closing
+/// section, the same runs against the GT audit's refined GT (`make real-refined`), is not `table`'s and is left out.
 #[test]
 fn the_real_report_is_recomputed_from_its_committed_per_frame_csvs() {
     let Some(root) = ycb_root() else { return };
@@ -365,6 +366,7 @@ fn the_real_report_is_recomputed_from_its_committed_per_frame_csvs() {
         std::fs::read_to_string(p)
             .unwrap()
             .lines()
+            .take_while(|l| !l.starts_with("## The same runs against the GT audit's refined GT"))
             .filter(|l| l.starts_with('|') || l.starts_with("Rows:") || l.starts_with("## "))
             .map(String::from)
             .collect()

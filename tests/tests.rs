@@ -6,4 +6,5 @@ mod cluster;
 mod device_cli;
 mod inspect;
 mod refine_real;
+mod rescore_refined;
 mod results_cli;
