@@ -133,6 +133,28 @@ noise-check: setup-venv ## the twin's depth noise against the real sensor's on 0
 	$(PY) -m render_scripts.twin --video 0050 --frames 629 --clean-depth --out work/twin_629 $(RS_ROOT_ARG) --quiet
 	$(PY) -m render_scripts.noise_check --real $(YCB_ROOT)/real/0050/000629-depth.png --twin work/twin_629 \
 	  --video 0050 --frame 629 $(NOISE_ARGS)
+
+# GT audit of the real clips: each clip's GT refined jointly over its frames (colour edges, depth, a smooth camera
+# path, the colour-depth registration; render_scripts/gt_refine.py), checked first on twins of the same frames with
+# known errors injected (GT_AUDIT_TWIN_VIDEOS; empty: no check) -> results/gt_audit.md; the refined GT goes to
+# $(GT_AUDIT_OUT)/<video>/NNNNNN-gt.json, never over the data.
+GT_AUDIT_VIDEOS      ?= 0001,0002,0049
+GT_AUDIT_TWIN_VIDEOS ?= 0001 0002 0049
+GT_AUDIT_FRAMES      ?= 1:20
+GT_AUDIT_OUT         ?= work/gt_refined
+GT_AUDIT_ARGS        ?=
+
+.PHONY: gt-audit
+gt-audit: setup-venv ## GT audit of the real clips $(GT_AUDIT_VIDEOS), checked first on their twins -> results/gt_audit.md, refined GT in $(GT_AUDIT_OUT)
+	@[ -n "$(YCB_ROOT)" ] || { echo "gt-audit: no YCB data (set YCB_ROOT)"; exit 1; }
+	@mkdir -p $(GT_AUDIT_OUT)
+	@for v in $(GT_AUDIT_TWIN_VIDEOS); do \
+	  $(PY) -m render_scripts.gt_refine twin-check --video $$v --frames $(GT_AUDIT_FRAMES) --twin $(GT_AUDIT_OUT)/twin \
+	    --json $(GT_AUDIT_OUT)/twin_check_$$v.json $(RS_ROOT_ARG) $(GT_AUDIT_ARGS); rc=$$?; [ $$rc -le 1 ] || exit $$rc; \
+	done
+	$(PY) -m render_scripts.gt_refine refine --data $(YCB_ROOT)/data --videos $(GT_AUDIT_VIDEOS) \
+	  --frames $(GT_AUDIT_FRAMES) --out $(GT_AUDIT_OUT) --report results/gt_audit.md --command "make gt-audit" \
+	  $(foreach v,$(GT_AUDIT_TWIN_VIDEOS),--twin-check $(GT_AUDIT_OUT)/twin_check_$(v).json) $(RS_ROOT_ARG) $(GT_AUDIT_ARGS)
 # --- end render_scripts targets ---
 
 # --- nerf targets ---
@@ -365,6 +387,24 @@ real: build-release setup-venv ## every method x mode x clip-object of the real 
 	@[ -d "$(REAL_ROOT)/data/$(firstword $(REAL_VIDEOS))" ] || { echo "real: no real clips in $(REAL_ROOT)/data (set YCB_ROOT)"; exit 1; }
 	@$(MAKE) --no-print-directory real-runs REAL_PRESENT="$(call real_present,$(REAL_OBJECTS))"
 	@$(MAKE) --no-print-directory real-overlays REAL_PRESENT="$(call real_present,$(REAL_OBJECTS))"
+	@if [ -f $(GT_AUDIT_OUT)/$(firstword $(REAL_VIDEOS))/refine.json ]; then $(MAKE) --no-print-directory real-refined; \
+	  else echo "real: no refined GT in $(GT_AUDIT_OUT) (make gt-audit): scored against the dataset's GT only"; fi
+
+# The runs of make real scored against the GT audit's refined GT as well ($(GT_AUDIT_OUT), make gt-audit):
+# $(REAL_OUT)_refined.md in the layout of $(REAL_OUT).md, and a section of both side by side at the end of
+# $(REAL_OUT).md. The dataset's GT stays the standard.
+.PHONY: real-refined
+real-refined: ## the runs of make real against the GT audit's refined GT too -> results/real_refined.md, a section in results/real.md
+	@for r in $(REAL_RELOCS); do mkdir -p $(REAL_OUT)_refined/$$r && \
+	  for f in code.json data.json protocol.json; do cp $(REAL_OUT)/$$r/$$f $(REAL_OUT)_refined/$$r/ || exit 1; done && \
+	  $(PIXTRACK) rescore $(REAL_OUT)/$$r/frames.csv.gz --out $(REAL_OUT)_refined/$$r/frames.csv.gz \
+	    --gt-refined $(GT_AUDIT_OUT) $(if $(YCB_ROOT),--ycb-root $(YCB_ROOT),) || exit 1; done
+	$(PIXTRACK) table $(REAL_OUT)_refined/*/frames.csv.gz --clips $(REAL_OUT)_refined.md \
+	  --title "Real YCB-Video clips against the GT audit's refined GT" \
+	  --note "Command: \`make real-refined\`: the per-frame rows of $(REAL_OUT).md re-scored (\`pixtrack rescore --gt-refined $(GT_AUDIT_OUT)\`) against the GT that \`make gt-audit\` refined (results/gt_audit.md). The dataset's GT (meta.mat) is the standard: $(REAL_OUT).md. Under oracle relocalisation the restarts stay where the dataset's GT put them (a re-scoring, not a re-run)." > /dev/null
+	$(PY) -m render_scripts.realism gt-compare --standard $(REAL_OUT)/none/frames.csv.gz \
+	  --refined $(REAL_OUT)_refined/none/frames.csv.gz --into $(REAL_OUT).md \
+	  --note "The runs above without relocalisation, each median against the dataset's GT (the standard, as everywhere above) → against the GT refined by \`make gt-audit\` (results/gt_audit.md; the full tables in $(REAL_OUT)_refined.md). Command: \`make real-refined\`. A failed frame counts as infinite."
 
 real-all: ## make real with every object of the clips (builds the NeRF assets it lacks)
 	@$(MAKE) --no-print-directory real REAL_OBJECTS="$(real_clip_objects)" REAL_OUT=results/real_all
@@ -395,6 +435,89 @@ real-overlays:
 	    --run-csv $(REAL_OUT)/none/frames.csv.gz --out $(REAL_OUT)/overlays/$${v}_$$(printf %06d $$f)_$$mode.jpg > /dev/null || exit 1; \
 	done; done; done
 	@echo "real: overlays in $(REAL_OUT)/overlays/ (green = GT, magenta = pixtrack's estimate, no relocalisation)"
+
+# The realism ladder: twins of the real clips' frames (REALISM_VIDEOS, REALISM_FRAMES), each rung the one before
+# plus one effect of the real frames (render_scripts/realism.py), the same methods run on every rung and on the real
+# frames, and each rung's medians beside the real ones -> results/realism.md. Needs the GT audit's refined GT
+# ($(GT_AUDIT_OUT), make gt-audit): the audit's poses place the objects of rungs gt_error and lighting, its
+# registration the colour of rung registration; the image effects are fitted and added on the lighting rung. The first frame of each clip is the start, so the medians are over the others.
+REALISM_VIDEOS  ?= 0001 0002 0049
+REALISM_FRAMES  ?= 1:10
+REALISM_OUT     ?= work/realism
+REALISM_METHODS ?= pixtrack:rgb pixtrack:rgbd icp:rgbd
+REALISM_RUNGS   ?= ideal gt_error lighting registration colour camera surroundings
+REALISM_EFFECTS  = $(if $(filter registration,$(1)),--registration $(GT_AUDIT_OUT)) \
+  $(if $(filter colour,$(1)),--colour) $(if $(filter camera,$(1)),--blur --noise) \
+  $(if $(filter surroundings,$(1)),--surroundings)
+REALISM_DESC = ideal=the twin as make twin renders it (the dataset's GT is the truth);gt_error=rendered at the GT audit's refined GT, started from and scored against the dataset's GT (the GT's error);lighting=path-traced by mitsuba under the twin's lights (shadows, interreflection) instead of pyrender's rasterised shading;registration=the colour image seen by the audit's colour camera (offset, scale, roll against the depth / GT camera);colour=the camera's colour response and the scan's colours (per-channel LUT fitted to the real objects' pixels);camera=blur and pixel noise fitted to the real frames (texture and optics blur, camera noise);surroundings=the real frames' background and clutter, colour and depth
+# the twin the image effects start from: the path-traced one where the ladder has it
+REALISM_BASE  = $(REALISM_OUT)/$(if $(filter lighting,$(REALISM_RUNGS)),lighting,gt_error)
+REALISM_FIRST = $(firstword $(subst :, ,$(REALISM_FRAMES)))
+REALISM_LAST  = $(lastword $(subst :, ,$(REALISM_FRAMES)))
+
+.PHONY: realism realism-twins realism-runs realism-side realism-report
+realism: build-release setup-venv ## the realism ladder on the real clips' frames -> results/realism.md (needs make gt-audit)
+	@$(MAKE) --no-print-directory realism-twins
+	@$(MAKE) --no-print-directory realism-runs REAL_PRESENT="$(call real_present,$(REAL_OBJECTS))"
+	@$(MAKE) --no-print-directory realism-side REAL_PRESENT="$(call real_present,$(REAL_OBJECTS))"
+	@$(MAKE) --no-print-directory realism-report
+
+# Two variants off the ladder, each changing one thing: the registration rung with the registration as one image
+# shift (no scale, no roll), and the real frames tracked with the audit's colour camera (K_colour) as the camera.
+REALISM_SIDE_METHODS ?= pixtrack:rgb pixtrack:rgbd
+REALISM_SIDE = registration_shift=$(subst $(space),$(comma),$(REALISM_SIDE_METHODS))=registration: the colour registration as the one image shift it makes where the objects are, without its scale and roll
+REALISM_SIDE_REAL = real_colour_camera=pixtrack:rgb=real: the real frames with the audit's colour camera (K_colour: focal lengths and principal point) as their camera in meta.mat (RGB only: the depth stays in the depth camera)
+realism-side:
+	$(PY) -m render_scripts.realism effects --twin $(REALISM_BASE) --out $(REALISM_OUT)/registration_shift \
+	  --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) --frames $(REALISM_FRAMES) --registration $(GT_AUDIT_OUT) \
+	  --registration-shift-only $(RS_ROOT_ARG) --quiet
+	$(PY) -m render_scripts.realism colour-camera --refined $(GT_AUDIT_OUT) --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) \
+	  --frames $(REALISM_FRAMES) --out $(REALISM_OUT)/real_colour_camera $(RS_ROOT_ARG)
+	@for r in registration_shift real_colour_camera; do \
+	  ms="$(REALISM_SIDE_METHODS)"; [ $$r = registration_shift ] || ms=pixtrack:rgb; for mm in $$ms; do \
+	  m=$${mm%%:*}; mode=$${mm##*:}; echo "realism: $$r $$m $$mode"; \
+	  $(PIXTRACK) eval --method $$m --dataset $(REALISM_OUT)/$$r --objects $(subst $(space),$(comma),$(REAL_PRESENT)) \
+	    --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) --frames $(REALISM_FRAMES) --mode $$mode --reloc none \
+	    --python $(PY) --out $(RUNS)/realism/$$r/$${m}_$$mode $(REUSE) > /dev/null || exit 1; \
+	done; done
+
+realism-report: ## the realism ladder's table from the runs of make realism -> results/realism.md
+	$(PY) -m render_scripts.realism report --runs $(RUNS)/realism --out results/realism.md \
+	  --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) --frames $$(($(REALISM_FIRST) + 1)):$(REALISM_LAST) \
+	  --methods $(subst $(space),$(comma),$(REALISM_METHODS)) --rungs "$(REALISM_DESC)" \
+	  $(foreach r,$(filter-out ideal gt_error lighting,$(REALISM_RUNGS)),--fitted $(r)=$(REALISM_OUT)/$(r)) $(RS_ROOT_ARG) \
+	  $(if $(wildcard $(RUNS)/realism/registration_shift),--side "$(REALISM_SIDE)") \
+	  $(if $(wildcard $(RUNS)/realism/real_colour_camera),--side "$(REALISM_SIDE_REAL)") \
+	  --note "# Realism ladder: twins of the real clips' frames against the real frames\n\nCommand: \`make realism\` (videos $(REALISM_VIDEOS), frames $(REALISM_FRAMES), medians over frames $$(($(REALISM_FIRST) + 1))–$(REALISM_LAST): the first is the start; objects $(call real_present,$(REAL_OBJECTS)); no relocalisation). Each rung is the one above plus one effect of the real frames, fitted per video on the real frames of $(REALISM_FRAMES); the same binary tracks every rung and the real frames in one run. A failed frame (more than 10 cm or 10 deg off, or one the tracker could not refine) counts as infinite in a median; a ratio is real / twin, so above 1 the twin is optimistic."
+
+realism-twins:
+	@for v in $(REALISM_VIDEOS); do ls $(GT_AUDIT_OUT)/$$v/refine.json > /dev/null || { echo "realism: no refined GT of $$v in $(GT_AUDIT_OUT) (make gt-audit)"; exit 1; }; done
+	@for v in $(REALISM_VIDEOS); do $(PY) -m render_scripts.twin --video $$v --frames $(REALISM_FRAMES) \
+	  --out $(REALISM_OUT)/ideal $(RS_ROOT_ARG) --quiet || exit 1; done
+	$(PY) -m render_scripts.realism gt-twin --refined $(GT_AUDIT_OUT) --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) \
+	  --frames $(REALISM_FRAMES) --out $(REALISM_OUT)/gt_error $(RS_ROOT_ARG) --quiet
+	$(if $(filter lighting,$(REALISM_RUNGS)),$(PY) -m render_scripts.realism gt-twin --refined $(GT_AUDIT_OUT) \
+	  --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) --frames $(REALISM_FRAMES) --out $(REALISM_OUT)/lighting \
+	  --renderer mitsuba $(RS_ROOT_ARG) --quiet)
+	@rungs="$(filter-out ideal gt_error lighting,$(REALISM_RUNGS))"; have=""; for r in $$rungs; do have="$$have $$r"; \
+	  echo "realism: rung $$r"; \
+	  $(MAKE) --no-print-directory -s realism-effects RUNG=$$r HAVE="$$have" || exit 1; done
+
+realism-effects:
+	$(PY) -m render_scripts.realism effects --twin $(REALISM_BASE) --out $(REALISM_OUT)/$(RUNG) \
+	  --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) --frames $(REALISM_FRAMES) \
+	  $(call REALISM_EFFECTS,$(HAVE)) $(RS_ROOT_ARG) --quiet
+
+realism-runs:
+	@for o in $(REAL_PRESENT); do [ -f work/objects/$$o/manifest.json ] || $(MAKE) nerf OBJ=$$o || exit 1; done
+	@for r in real $(REALISM_RUNGS); do for mm in $(REALISM_METHODS); do \
+	  m=$${mm%%:*}; mode=$${mm##*:}; \
+	  case "$$r" in (real) ds=$(REAL_ROOT);; (*) ds=$(REALISM_OUT)/$$r;; esac; \
+	  echo "realism: $$r $$m $$mode"; \
+	  $(PIXTRACK) eval --method $$m --dataset $$ds --objects $(subst $(space),$(comma),$(REAL_PRESENT)) \
+	    --videos $(subst $(space),$(comma),$(REALISM_VIDEOS)) --frames $(REALISM_FRAMES) --mode $$mode --reloc none \
+	    --python $(PY) --out $(RUNS)/realism/$$r/$${m}_$$mode $(REUSE) > /dev/null || exit 1; \
+	done; done
 # --- end real targets ---
 # --- baselines targets ---
 # Every method on the same twin frames, interleaved per object so that their fps are measured under the same load

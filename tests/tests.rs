@@ -7,4 +7,5 @@ mod config_doc;
 mod device_cli;
 mod inspect;
 mod refine_real;
+mod rescore_refined;
 mod results_cli;
