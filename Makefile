@@ -48,6 +48,7 @@ build-release: ## build the pixtrack binary with full optimisation
 test: setup test-rust test-python ## every Rust and Python test (what CI runs)
 
 test-rust:
+	@$(CARGO) fmt --all --check >/dev/null 2>&1 || { echo "test-rust: the code is not formatted (cargo fmt --all)"; $(CARGO) fmt --all --check | head -20; exit 1; }
 	@if $(CARGO) nextest --version >/dev/null 2>&1; then \
 	  $(CARGO) nextest run --workspace --no-fail-fast; \
 	else $(CARGO) test --workspace --no-fail-fast; fi
