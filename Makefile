@@ -32,11 +32,12 @@ setup-apt: ## apt packages the renderers and plots need (osmesa, llvm19, vulkan 
 	  else echo "setup: missing apt packages: $$missing -- run 'sudo apt-get install $$missing' or make setup as root"; exit 1; fi; \
 	fi
 
-setup-venv: $(VENV)/.installed ## the Python venv at .venv from render_scripts/ and harness/py/ requirements.txt
+setup-venv: $(VENV)/.installed ## the Python venv at .venv from render_scripts/, harness/py/ requirements.txt and features/requirements-runtime.txt (ONNX Runtime)
 
-$(VENV)/.installed: render_scripts/requirements.txt harness/py/requirements.txt
+$(VENV)/.installed: render_scripts/requirements.txt harness/py/requirements.txt features/requirements-runtime.txt
 	@test -x $(PY) || python3 -m venv $(VENV)
-	$(PY) -m pip install -q --disable-pip-version-check -r render_scripts/requirements.txt -r harness/py/requirements.txt
+	$(PY) -m pip install -q --disable-pip-version-check -r render_scripts/requirements.txt -r harness/py/requirements.txt \
+	  -r features/requirements-runtime.txt
 	@touch $@
 
 build: ## build the workspace (debug profile, dependencies optimised)
@@ -460,3 +461,55 @@ GPU_BENCH_ARGS ?=
 bench-gpu: ## the GPU path stage by stage (reference render, features, tracked frames) against the CPU -> results/gpu.md
 	$(CARGO) run --release -p gpu --example bench_gpu -- --out results/gpu.md $(GPU_BENCH_ARGS)
 # --- end gpu targets ---
+# --- features targets ---
+# Learned dense features (features/, Python + torch on the CPU): a small U-Net trained on renders of the YCB objects
+# outside the paper's five, exported to ONNX and run by the tracker through ONNX Runtime (`--features learned`).
+# `make features` installs features/requirements.txt (torch, ~2.9 GB with its CUDA wheels) into .venv, renders the
+# bank and trains (seeded: the same weights every time; a killed run resumes from work/features/), writing
+# features/model/{pixfeat.onnx,fixture.json,fixture.f32,training.json}. FEATURES_ARGS go to pixfeat.train.
+FEATURES_ARGS ?=
+FEATURES_RUNS ?= $(RUNS)/features
+FEATURES_VIDEOS ?= 0001 0002 0049
+FEATURES_FRAMES ?= 1:20
+FEATURES_OBJECTS ?= 003_cracker_box 004_sugar_box 006_mustard_bottle
+FEATURES_KINDS ?= gradient learned rgb
+FEATURES_BASIN_ARGS ?= --trials 10
+FEATURES_BENCH_TRACKS ?= 003_cracker_box:0001 004_sugar_box:0001 006_mustard_bottle:0001
+FEATURES_TWIN ?= work/twin
+
+.PHONY: features features-eval
+
+$(VENV)/.features-installed: features/requirements.txt | $(VENV)/.installed
+	$(PY) -m pip install -q --disable-pip-version-check -r features/requirements.txt
+	@touch $@
+
+features: $(VENV)/.features-installed ## train the learned features on renders (torch, CPU, seeded) -> features/model/pixfeat.onnx + training.json
+	@[ -n "$(YCB_ROOT)" ] || { echo "features: no YCB data (set YCB_ROOT)"; exit 1; }
+	cd features && PYTHONPATH=. nice ../$(PY) -m pixfeat.train --ycb-root $(YCB_ROOT) --work ../work/features --out model $(FEATURES_ARGS)
+
+features-eval: build-release setup-venv ## gradient vs learned vs raw-RGB features on the real clips, their twins, the real basin and speed -> results/features.md
+	@[ -d "$(YCB_ROOT)/data/$(firstword $(FEATURES_VIDEOS))" ] || { echo "features-eval: no real clips in $(YCB_ROOT)/data (set YCB_ROOT)"; exit 1; }
+	@for o in $(FEATURES_OBJECTS); do [ -f work/objects/$$o/manifest.json ] || $(MAKE) nerf OBJ=$$o || exit 1; done
+	@for v in $(FEATURES_VIDEOS); do \
+	  $(PY) -m render_scripts.twin --video $$v --frames $(FEATURES_FRAMES) --out $(FEATURES_TWIN) $(RS_ROOT_ARG) --quiet || exit 1; \
+	done
+	@for data in real twin; do for f in $(FEATURES_KINDS); do for m in rgb rgbd; do \
+	  case $$data in (real) root=$(YCB_ROOT);; (twin) root=$(FEATURES_TWIN);; esac; \
+	  echo "features-eval: $$data $$f $$m"; \
+	  $(PIXTRACK) eval --method pixtrack --features $$f --dataset $$root --objects $(subst $(space),$(comma),$(FEATURES_OBJECTS)) \
+	    --videos $(subst $(space),$(comma),$(FEATURES_VIDEOS)) --frames $(FEATURES_FRAMES) --mode $$m --reloc none \
+	    --out $(FEATURES_RUNS)/$$data/$${f}_$$m $(REUSE) > /dev/null || exit 1; \
+	done; done; done
+	@for data in real twin; do \
+	  $(PIXTRACK) table $(FEATURES_RUNS)/$$data/*/frames.csv --clips $(FEATURES_RUNS)/$${data}_clips.md --title "Features, $$data clips" > /dev/null || exit 1; \
+	done
+	@for f in $(FEATURES_KINDS); do \
+	  echo "features-eval: basin $$f"; \
+	  $(PIXTRACK) basin --ycb-root $(YCB_ROOT) --templates nerf --features $$f $(FEATURES_BASIN_ARGS) --twin-tracks none \
+	    --out $(FEATURES_RUNS)/basin_$$f.md --trials-csv $(FEATURES_RUNS)/basin_$$f.csv > /dev/null || exit 1; \
+	  echo "features-eval: speed $$f"; \
+	  $(PIXTRACK) bench-track --dataset $(FEATURES_TWIN) --tracks $(subst $(space),$(comma),$(FEATURES_BENCH_TRACKS)) \
+	    --frames $(FEATURES_FRAMES) --features $$f --report $(FEATURES_RUNS)/bench_$$f.md > /dev/null || exit 1; \
+	done
+	$(PY) features/report.py --runs $(FEATURES_RUNS) --kinds "$(FEATURES_KINDS)" --out results/features.md
+# --- end features targets ---

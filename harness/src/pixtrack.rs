@@ -32,7 +32,9 @@ use tracker::align::{
     RefineError, RefineReport, RenderError, Termination,
 };
 use tracker::device::{Accelerator, Device};
-use tracker::features::{FeatureExtractor, GradientConfig, GradientExtractor, RgbExtractor};
+use tracker::features::{
+    FeatureExtractor, GradientConfig, GradientExtractor, LearnedConfig, LearnedExtractor, RgbExtractor,
+};
 use tracker::lie::ChannelMap;
 use tracker::nerf::ObjectAsset;
 use tracker::raster::MeshRenderer;
@@ -45,6 +47,9 @@ pub enum Features {
     Gradient,
     /// Raw colour (ablation).
     Rgb,
+    /// The U-Net trained on renders by `features/` (`make features`), run through ONNX Runtime
+    /// ([`tracker::features::LearnedExtractor`]; model: [`PixTrackConfig::learned_model`]).
+    Learned,
 }
 
 /// The reference the tracker renders at the previous pose.
@@ -127,6 +132,10 @@ pub struct PixTrackConfig {
     pub cache: Option<CacheConfig>,
     /// Feature extractor.
     pub features: Features,
+    /// The learned extractor's ONNX model; `None`: `features/model/pixfeat.onnx` (relative to the working
+    /// directory), the committed one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub learned_model: Option<PathBuf>,
     /// Alignment points: one mesh vertex per voxel of this fraction of the diameter.
     pub point_voxel_fraction: f64,
     /// Texture downsampling factor at load (the 4096² YCB textures alias at tracking scale).
@@ -227,6 +236,7 @@ impl Default for PixTrackConfig {
             align: AlignConfig::default(),
             cache: Some(CacheConfig::default()),
             features: Features::Gradient,
+            learned_model: None,
             strides: default_strides(),
             strides_rgbd: Some(vec![8, 4, 2, 1]),
             velocity_factor: 0.0,
@@ -620,9 +630,10 @@ pub(crate) fn mesh_renderer(
 impl PixTrack {
     /// A tracker rendering `template`, aligning at `points` (object frame), configured by `cfg` for `mode`.
     /// Its stages run on the CPU, whatever `cfg.device` says ([`PixTrackMethod::tracker_with`] puts them on the
-    /// device).
+    /// device). Panics where the learned features cannot be loaded (use [`extractor_for`] and
+    /// [`PixTrack::with_extractor`] to handle that).
     pub fn new(template: TemplateRenderer, points: Vec<Point3<f64>>, cfg: &PixTrackConfig, mode: Mode) -> Self {
-        let extractor = extractor_for(cfg, mode, None).expect("the CPU extractors cannot fail");
+        let extractor = extractor_for(cfg, mode, None).unwrap_or_else(|e| panic!("{e}"));
         Self::with_extractor(template, points, cfg, mode, extractor)
     }
 
@@ -668,8 +679,9 @@ impl PixTrack {
     }
 }
 
-/// The feature extractor of `cfg` in `mode`: the gradient descriptor on `device` when given, else on the CPU.
-fn extractor_for(
+/// The feature extractor of `cfg` in `mode`: the gradient descriptor on `device` when given, else on the CPU; the
+/// learned one loads its model (and ONNX Runtime, once per process) here, and says why it cannot.
+pub fn extractor_for(
     cfg: &PixTrackConfig,
     mode: Mode,
     device: Option<&dyn Accelerator>,
@@ -681,6 +693,17 @@ fn extractor_for(
             .map_err(|e| HarnessError::Config(format!("device gpu: {e}")))?,
         (Features::Gradient, None) => Box::new(GradientExtractor::new(cfg.gradient.config(strides))),
         (Features::Rgb, _) => Box::new(RgbExtractor::new(strides)),
+        (Features::Learned, _) => Box::new(
+            LearnedExtractor::load(LearnedConfig {
+                model: cfg
+                    .learned_model
+                    .clone()
+                    .unwrap_or_else(|| PathBuf::from(tracker::features::learned::DEFAULT_MODEL)),
+                strides,
+                ..LearnedConfig::default()
+            })
+            .map_err(|e| HarnessError::Config(e.to_string()))?,
+        ),
     })
 }
 

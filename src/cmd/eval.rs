@@ -48,6 +48,11 @@ pub struct Args {
     /// no-robust, mesh-template, static-keyframe, no-motion-prior (RGB), no-shading (RGB). The method is recorded as `pixtrack+<ablation>…`.
     #[arg(long, value_delimiter = ',')]
     pub ablation: Vec<String>,
+    /// Features of the pixtrack method: gradient (the default descriptor), rgb (raw colour; the same as
+    /// `--ablation rgb-features`) or learned (the U-Net of features/, `make features`; needs ONNX Runtime:
+    /// $ORT_DYLIB_PATH or the onnxruntime wheel of .venv). Recorded in method.json (`features`).
+    #[arg(long, value_enum, default_value = "gradient")]
+    pub features: FeaturesArg,
     /// Feature pyramid strides of the pixtrack method, coarse to fine, comma-separated (e.g. 8,4,2,1). Default:
     /// the method's pyramid for --mode (PixTrackConfig `strides`, `strides_rgbd`); recorded in method.json.
     #[arg(long)]
@@ -113,6 +118,17 @@ pub enum ModeArg {
     Rgb,
     /// Colour and depth.
     Rgbd,
+}
+
+/// `--features`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum FeaturesArg {
+    /// The gradient descriptor.
+    Gradient,
+    /// Raw colour.
+    Rgb,
+    /// The learned U-Net.
+    Learned,
 }
 
 /// `--template`.
@@ -197,6 +213,11 @@ fn pixtrack_config(args: &Args) -> anyhow::Result<harness::pixtrack::PixTrackCon
             TemplateArg::Mesh => harness::pixtrack::Template::Mesh,
         },
         assets: args.assets.clone(),
+        features: match args.features {
+            FeaturesArg::Gradient => harness::pixtrack::Features::Gradient,
+            FeaturesArg::Rgb => harness::pixtrack::Features::Rgb,
+            FeaturesArg::Learned => harness::pixtrack::Features::Learned,
+        },
         ..Default::default()
     };
     if let Some(s) = &args.strides {
@@ -319,6 +340,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let planned = Planned::of(&args)?;
     if let Planned::Pixtrack(p, _) = &planned {
         check_occluders(&p.occluder_runs, &cfg.protocol)?;
+        // Rows tracked with other features say which, as the rgb-features ablation's do.
+        let suffix = match p.features {
+            harness::pixtrack::Features::Gradient => None,
+            harness::pixtrack::Features::Rgb => Some("+rgb-features"),
+            harness::pixtrack::Features::Learned => Some("+learned-features"),
+        };
+        if let Some(sfx) = suffix.filter(|s| !cfg.method.contains(s)) {
+            cfg.method.push_str(sfx);
+        }
         // Rows tracked with other objects' estimates say so, like an ablation's.
         if !p.occluder_runs.is_empty() {
             cfg.method.push_str("+occluders");

@@ -7,7 +7,9 @@ use anyhow::Context;
 /// Alignment overrides of a single-frame study.
 #[derive(clap::Args)]
 pub struct TuningArgs {
-    /// Query/reference features: gradient (the illumination-robust default) or rgb (raw colour, ablation).
+    /// Query/reference features: gradient (the illumination-robust default), rgb (raw colour, ablation) or
+    /// learned (the U-Net of features/, trained on renders by `make features`, run through ONNX Runtime: needs
+    /// $ORT_DYLIB_PATH or the onnxruntime wheel that `make setup` installs into .venv).
     #[arg(long, default_value = "gradient")]
     pub features: String,
     /// Feature pyramid strides, coarse to fine, comma-separated, for both modes (e.g. 8,4,2,1 adds a coarser
@@ -32,7 +34,7 @@ impl TuningArgs {
     /// The `--features` choice.
     pub fn features(&self) -> anyhow::Result<harness::pixtrack::Features> {
         serde_json::from_value(serde_json::Value::String(self.features.clone()))
-            .with_context(|| format!("--features {}: gradient or rgb", self.features))
+            .with_context(|| format!("--features {}: gradient, rgb or learned", self.features))
     }
     /// The `--strides` list, if given.
     pub fn strides(&self) -> anyhow::Result<Option<Vec<u32>>> {

@@ -9,15 +9,18 @@
 //!   (near) zero vectors instead of amplified noise. Norms are therefore ≤ 1 and residual norms ≤ 2.
 //! - The trait is all the optimizer sees: a learned CNN fits behind [`FeatureExtractor`] unchanged.
 //!
-//! Shipped extractors: [`rgb::RgbExtractor`] (raw colour, the ablation baseline) and
+//! Shipped extractors: [`rgb::RgbExtractor`] (raw colour, the ablation baseline),
 //! [`gradient::GradientExtractor`] (the default: local-contrast-normalised colour and its gradients on a Gaussian
-//! pyramid, invariant to per-channel gain and bias up to the contrast floor).
+//! pyramid, invariant to per-channel gain and bias up to the contrast floor) and [`learned::LearnedExtractor`] (a
+//! small U-Net trained on renders by `features/`, run through ONNX Runtime loaded at run time).
 
 pub mod gradient;
+pub mod learned;
 pub mod ops;
 pub mod rgb;
 
 pub use gradient::{GradientConfig, GradientExtractor};
+pub use learned::{LearnedConfig, LearnedError, LearnedExtractor};
 pub use rgb::RgbExtractor;
 
 use std::sync::Arc;
