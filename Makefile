@@ -493,9 +493,18 @@ FEATURES_VIDEOS ?= 0001 0002 0049
 FEATURES_FRAMES ?= 1:20
 FEATURES_OBJECTS ?= 003_cracker_box 004_sugar_box 006_mustard_bottle
 FEATURES_KINDS ?= gradient learned rgb
-FEATURES_BASIN_ARGS ?= --trials 10
-FEATURES_BENCH_TRACKS ?= 003_cracker_box:0001 004_sugar_box:0001 006_mustard_bottle:0001
+FEATURES_RELOCS ?= none oracle
+# the real single frames of 0050 (results/basin.md), the objects with a NeRF asset here
+FEATURES_BASIN_ARGS ?= --trials 10 --objects 003_cracker_box,006_mustard_bottle
 FEATURES_TWIN ?= work/twin
+# The paper-table twins: one track per object with a NeRF asset (object:video), its first FEATURES_PAPER_FRAMES,
+# oracle relocalisation as in results/paper_table.md (the full table is 15 tracks x 600 frames).
+FEATURES_PAPER_TRACKS ?= 003_cracker_box:0050 004_sugar_box:0049 006_mustard_bottle:0050
+FEATURES_PAPER_FRAMES ?= 1:100
+# The speed benchmark: the paper twins' tracks, 640x480, their first FEATURES_BENCH_FRAMES
+FEATURES_BENCH_TRACKS ?= $(subst $(space),$(comma),$(FEATURES_PAPER_TRACKS))
+FEATURES_BENCH_FRAMES ?= 1:50
+features_eval_run = $(PIXTRACK) eval --method pixtrack --features $(1) --mode $(2) --reloc $(3) $(REUSE)
 
 .PHONY: features features-eval
 
@@ -507,29 +516,45 @@ features: $(VENV)/.features-installed ## train the learned features on renders (
 	@[ -n "$(YCB_ROOT)" ] || { echo "features: no YCB data (set YCB_ROOT)"; exit 1; }
 	cd features && PYTHONPATH=. nice ../$(PY) -m pixfeat.train --ycb-root $(YCB_ROOT) --work ../work/features --out model $(FEATURES_ARGS)
 
-features-eval: build-release setup-venv ## gradient vs learned vs raw-RGB features on the real clips, their twins, the real basin and speed -> results/features.md
+# Real clips under both protocols of results/real.md, the twins of the same frames (no relocalisation), the
+# paper-table twins (oracle), the real single frames' basin and the per-stage speed, for every kind of features.
+features-eval: build-release setup-venv ## gradient vs learned vs raw-RGB features on the real clips, their twins, the paper-table twins, the real basin and speed -> results/features.md
 	@[ -d "$(YCB_ROOT)/data/$(firstword $(FEATURES_VIDEOS))" ] || { echo "features-eval: no real clips in $(YCB_ROOT)/data (set YCB_ROOT)"; exit 1; }
 	@for o in $(FEATURES_OBJECTS); do [ -f work/objects/$$o/manifest.json ] || $(MAKE) nerf OBJ=$$o || exit 1; done
 	@for v in $(FEATURES_VIDEOS); do \
 	  $(PY) -m render_scripts.twin --video $$v --frames $(FEATURES_FRAMES) --out $(FEATURES_TWIN) $(RS_ROOT_ARG) --quiet || exit 1; \
 	done
-	@for data in real twin; do for f in $(FEATURES_KINDS); do for m in rgb rgbd; do \
-	  case $$data in (real) root=$(YCB_ROOT);; (twin) root=$(FEATURES_TWIN);; esac; \
-	  echo "features-eval: $$data $$f $$m"; \
-	  $(PIXTRACK) eval --method pixtrack --features $$f --dataset $$root --objects $(subst $(space),$(comma),$(FEATURES_OBJECTS)) \
-	    --videos $(subst $(space),$(comma),$(FEATURES_VIDEOS)) --frames $(FEATURES_FRAMES) --mode $$m --reloc none \
-	    --out $(FEATURES_RUNS)/$$data/$${f}_$$m $(REUSE) > /dev/null || exit 1; \
-	done; done; done
-	@for data in real twin; do \
-	  $(PIXTRACK) table $(FEATURES_RUNS)/$$data/*/frames.csv --clips $(FEATURES_RUNS)/$${data}_clips.md --title "Features, $$data clips" > /dev/null || exit 1; \
+	@for t in $(FEATURES_PAPER_TRACKS); do \
+	  $(PY) -m render_scripts.twin --video $${t#*:} --frames $(FEATURES_PAPER_FRAMES) --out $(FEATURES_TWIN) $(RS_ROOT_ARG) --quiet || exit 1; \
+	done
+	@objs=$(subst $(space),$(comma),$(FEATURES_OBJECTS)); vids=$(subst $(space),$(comma),$(FEATURES_VIDEOS)); \
+	for f in $(FEATURES_KINDS); do for m in rgb rgbd; do \
+	  for r in $(FEATURES_RELOCS); do \
+	    echo "features-eval: real, reloc $$r, $$f $$m"; \
+	    $(call features_eval_run,$$f,$$m,$$r) --dataset $(YCB_ROOT) --objects $$objs --videos $$vids --frames $(FEATURES_FRAMES) \
+	      --out $(FEATURES_RUNS)/real_$$r/$${f}_$$m > /dev/null || exit 1; \
+	  done; \
+	  echo "features-eval: twin of the real clips, $$f $$m"; \
+	  $(call features_eval_run,$$f,$$m,none) --dataset $(FEATURES_TWIN) --objects $$objs --videos $$vids --frames $(FEATURES_FRAMES) \
+	    --out $(FEATURES_RUNS)/twin_none/$${f}_$$m > /dev/null || exit 1; \
+	  for t in $(FEATURES_PAPER_TRACKS); do \
+	    echo "features-eval: paper twin $$t, $$f $$m"; \
+	    $(call features_eval_run,$$f,$$m,oracle) --dataset $(FEATURES_TWIN) --objects $${t%%:*} --videos $${t#*:} \
+	      --frames $(FEATURES_PAPER_FRAMES) --out $(FEATURES_RUNS)/paper/$${f}_$${m}_$${t%%:*} > /dev/null || exit 1; \
+	  done; \
+	done; done
+	@for d in $(addprefix real_,$(FEATURES_RELOCS)) twin_none; do \
+	  $(PIXTRACK) table $(FEATURES_RUNS)/$$d/*/frames.csv --clips $(FEATURES_RUNS)/$${d}_clips.md --title "Features, $$d" > /dev/null || exit 1; \
 	done
 	@for f in $(FEATURES_KINDS); do \
 	  echo "features-eval: basin $$f"; \
-	  $(PIXTRACK) basin --ycb-root $(YCB_ROOT) --templates nerf --features $$f $(FEATURES_BASIN_ARGS) --twin-tracks none \
+	  $(PIXTRACK) basin --ycb-root $(YCB_ROOT) --templates nerf --features $$f $(FEATURES_BASIN_ARGS) --twin-trials 0 \
 	    --out $(FEATURES_RUNS)/basin_$$f.md --trials-csv $(FEATURES_RUNS)/basin_$$f.csv > /dev/null || exit 1; \
 	  echo "features-eval: speed $$f"; \
-	  $(PIXTRACK) bench-track --dataset $(FEATURES_TWIN) --tracks $(subst $(space),$(comma),$(FEATURES_BENCH_TRACKS)) \
-	    --frames $(FEATURES_FRAMES) --features $$f --report $(FEATURES_RUNS)/bench_$$f.md > /dev/null || exit 1; \
+	  $(PIXTRACK) bench-track --dataset $(FEATURES_TWIN) --tracks $(FEATURES_BENCH_TRACKS) \
+	    --frames $(FEATURES_BENCH_FRAMES) --features $$f --report $(FEATURES_RUNS)/bench_$$f.md \
+	    --note "Command: make features-eval (pixtrack bench-track --frames $(FEATURES_BENCH_FRAMES) --features $$f), $$(date -u +%F), load average at start $$(cut -d' ' -f1-3 /proc/loadavg)." > /dev/null || exit 1; \
 	done
-	$(PY) features/report.py --runs $(FEATURES_RUNS) --kinds "$(FEATURES_KINDS)" --out results/features.md
+	$(PY) features/report.py --runs $(FEATURES_RUNS) --kinds "$(FEATURES_KINDS)" --relocs "$(FEATURES_RELOCS)" \
+	  --ycb-root $(YCB_ROOT) --out results/features.md
 # --- end features targets ---
