@@ -504,6 +504,9 @@ FEATURES_PAPER_FRAMES ?= 1:100
 # The speed benchmark: the paper twins' tracks, 640x480, their first FEATURES_BENCH_FRAMES
 FEATURES_BENCH_TRACKS ?= $(subst $(space),$(comma),$(FEATURES_PAPER_TRACKS))
 FEATURES_BENCH_FRAMES ?= 1:50
+features_note = Command: \`make features-eval\` (real clips $(FEATURES_VIDEOS), frames $(FEATURES_FRAMES), objects $(FEATURES_OBJECTS); \
+  paper-table twins $(FEATURES_PAPER_TRACKS), frames $(FEATURES_PAPER_FRAMES); basin $(FEATURES_BASIN_ARGS); speed frames $(FEATURES_BENCH_FRAMES))
+features_note_end = Runs under \`$(FEATURES_RUNS)\`. What the numbers say and why: [features_notes.md](features_notes.md).
 features_eval_run = $(PIXTRACK) eval --method pixtrack --features $(1) --mode $(2) --reloc $(3) $(REUSE)
 
 .PHONY: features features-eval
@@ -556,5 +559,5 @@ features-eval: build-release setup-venv ## gradient vs learned vs raw-RGB featur
 	    --note "Command: make features-eval (pixtrack bench-track --frames $(FEATURES_BENCH_FRAMES) --features $$f), $$(date -u +%F), load average at start $$(cut -d' ' -f1-3 /proc/loadavg)." > /dev/null || exit 1; \
 	done
 	$(PY) features/report.py --runs $(FEATURES_RUNS) --kinds "$(FEATURES_KINDS)" --relocs "$(FEATURES_RELOCS)" \
-	  --ycb-root $(YCB_ROOT) --out results/features.md
+	  --ycb-root $(YCB_ROOT) --out results/features.md --note "$(features_note), tabulated $$(date -u +%F) on $$(nproc) cores. $(features_note_end)"
 # --- end features targets ---

@@ -160,6 +160,67 @@ def bench_fps(path: Path) -> list[tuple[str, str, str, float]]:
     return out
 
 
+def md_rows(path: Path, marker: str) -> list[dict]:
+    """The rows of the first Markdown table of `path` whose header has a cell `marker`, as dicts."""
+    out, head = [], None
+    for line in path.read_text().splitlines():
+        if not line.startswith("|"):
+            if head is not None and out:
+                break
+            continue
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if head is None:
+            if marker in cells:
+                head = cells
+        elif len(cells) == len(head) and not set(cells[0]) <= set("-"):
+            out.append(dict(zip(head, cells)))
+    return out
+
+
+def basin_table(runs: Path, kinds: list[str]) -> list[str]:
+    """The real frames' basin side by side: trials with ADD < 5 % of the diameter / median ADD (mm) per kind."""
+    per = {}
+    for k in kinds:
+        p = runs / f"basin_{k}.md"
+        if p.is_file():
+            per[k] = {(r["object"], r["frame"], r["mode"], r["template"], r["start"]): r
+                      for r in md_rows(p, "ADD < 5 % d")}
+    if not per:
+        return []
+    keys = list(next(iter(per.values())))
+    lines = ["| object | frame | mode | template | start | " + " | ".join(per) + " |",
+             "|---|---|---|---|---|" + "---|" * len(per)]
+    for key in keys:
+        cells = []
+        for k in per:
+            r = per[k].get(key)
+            cells.append("–" if r is None else f"{r['ADD < 5 % d']} / {r['median ADD (mm)']}")
+        lines.append("| " + " | ".join(key) + " | " + " | ".join(cells) + " |")
+    return lines
+
+
+def speed_table(runs: Path, kinds: list[str]) -> list[str]:
+    """Per-stage medians (ms per frame) of each kind's bench-track report, cache on, side by side."""
+    lines = ["| object | mode | kind | fps | render | ref. features | query features | LM | total |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    rows_by = {}
+    for k in kinds:
+        p = runs / f"bench_{k}.md"
+        if not p.is_file():
+            continue
+        fps = {(o, m): f for (o, _, m, f) in bench_fps(p)}
+        for r in md_rows(p, "query features"):
+            if r.get("cache") != "on":
+                continue
+            med = {c: r[c].split(" ")[0] for c in ("render", "ref. features", "query features", "LM", "total")}
+            rows_by.setdefault((r["object"], r["mode"]), []).append(
+                f"| {r['object']} | {r['mode']} | {k} | {fps.get((r['object'], r['mode']), math.nan):.1f} | "
+                + " | ".join(med.values()) + " |")
+    for key in sorted(rows_by, key=lambda t: (t[1], t[0])):
+        lines += rows_by[key]
+    return lines if len(lines) > 2 else []
+
+
 def speed_targets(runs: Path, kinds: list[str], target: float = 20.0) -> list[str]:
     lines = []
     for k in kinds:
@@ -219,8 +280,17 @@ def main(argv=None) -> int:
                 "Fraction of frames with ADD / ADD-S below 15 % and 20 % of the object diameter (a failed frame is a "
                 "miss); the tracks and frames are those of the runs under `paper/`.", ""] + lines + [""]
         out += ["Target:", ""] + paper_targets(frac) + [""]
+    basin = basin_table(args.runs, kinds)
+    if basin:
+        out += ["## Basin of convergence, real single frames (0050; `pixtrack basin`, sections below)", "",
+                "Cells: trials ending with ADD below 5 % of the diameter (✓/✗: the 80 % target at 2 cm / 5°) / "
+                "median final ADD (mm).", ""] + basin + [""]
     out += ["## Speed target (RGB, cache on, the paper twins' tracks at 640×480; sections below)", ""]
     out += speed_targets(args.runs, kinds) + [""]
+    st = speed_table(args.runs, kinds)
+    if st:
+        out += ["Per stage, cache on: ms per frame (medians; `pixtrack bench-track`, one run per kind, one after the "
+                "other on the same shared machine: compare kinds, not absolute numbers across days).", ""] + st + [""]
     for data, title in sections:
         p = args.runs / f"{data}_clips.md"
         if p.is_file():
