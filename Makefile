@@ -500,7 +500,7 @@ FEATURES_TWIN ?= work/twin
 # The paper-table twins: one track per object with a NeRF asset (object:video), its first FEATURES_PAPER_FRAMES,
 # oracle relocalisation as in results/paper_table.md (the full table is 15 tracks x 600 frames).
 FEATURES_PAPER_TRACKS ?= 003_cracker_box:0050 004_sugar_box:0049 006_mustard_bottle:0050
-FEATURES_PAPER_FRAMES ?= 1:100
+FEATURES_PAPER_FRAMES ?= 1:300
 # The speed benchmark: the paper twins' tracks, 640x480, their first FEATURES_BENCH_FRAMES
 FEATURES_BENCH_TRACKS ?= $(subst $(space),$(comma),$(FEATURES_PAPER_TRACKS))
 FEATURES_BENCH_FRAMES ?= 1:50

@@ -279,7 +279,11 @@ impl LearnedExtractor {
             if dims.len() != 4 || dims[0] != 1 || dims[2] != ph / s || dims[3] != pw / s {
                 return Err(LearnedError::Model {
                     path: self.cfg.model.clone(),
-                    why: format!("output {name} has shape {dims:?}, expected [1, C, {}, {}]", ph / s, pw / s),
+                    why: format!(
+                        "output {name} has shape {dims:?}, expected [1, C, {}, {}]",
+                        ph / s,
+                        pw / s
+                    ),
                 });
             }
             let (c, lh, lw) = (dims[1], dims[2], dims[3]);
@@ -515,7 +519,9 @@ mod tests {
         assert_eq!(wide.map.width, 20);
         // an odd offset cannot be cut: computed on its own region
         let odd = ext.extract_level_in(&img, [13, 10, 60, 40], 2).unwrap();
-        let own = ext.extract_level(&crate::features::ops::crop(&img, [13, 10, 60, 40]), 2).unwrap();
+        let own = ext
+            .extract_level(&crate::features::ops::crop(&img, [13, 10, 60, 40]), 2)
+            .unwrap();
         assert_eq!(odd.map.data, own.map.data);
     }
 
