@@ -98,17 +98,18 @@ def paper_cells(runs: Path, kinds: list[str], diam: dict[str, float]) -> tuple[l
                 for r in rows(p):
                     d = diam[r["object"]]
                     ok = r["status"] == "ok"
-                    c = cells.setdefault((k, m, r["object"]), [0, 0, 0, 0, 0])
+                    c = cells.setdefault((k, m, r["object"]), [0, 0, 0, 0, 0, []])
                     add, adds = float(r["add_mm"] or "inf"), float(r["adds_mm"] or "inf")
                     c[0] += 1
                     c[1] += ok and add < 0.15 * d
                     c[2] += ok and add < 0.20 * d
                     c[3] += ok and adds < 0.15 * d
                     c[4] += ok and adds < 0.20 * d
+                    c[5].append(add if ok else math.inf)
                     tracks.setdefault(r["object"], set()).add(r["video"])
     objects = sorted({o for (_, _, o) in cells})
-    head = "| object | mode | kind | frames | ADD 15% | ADD 20% | ADD-S 15% | ADD-S 20% |"
-    lines = [head, "|---|---|---|---|---|---|---|---|"]
+    head = "| object | mode | kind | frames | ADD 15% | ADD 20% | ADD-S 15% | ADD-S 20% | median ADD (mm) |"
+    lines = [head, "|---|---|---|---|---|---|---|---|---|"]
     frac: dict = {}
     for o in objects:
         for m in ("rgb", "rgbd"):
@@ -116,10 +117,10 @@ def paper_cells(runs: Path, kinds: list[str], diam: dict[str, float]) -> tuple[l
                 c = cells.get((k, m, o))
                 if not c:
                     continue
-                f = [x / c[0] for x in c[1:]]
+                f = [x / c[0] for x in c[1:5]]
                 frac[(k, m, o)] = f
                 lines.append(f"| {o} ({', '.join(sorted(tracks[o]))}) | {m.upper().replace('RGBD', 'RGB-D')} | {k} | "
-                             f"{c[0]} | " + " | ".join(f"{x:.3f}" for x in f) + " |")
+                             f"{c[0]} | " + " | ".join(f"{x:.3f}" for x in f) + f" | {fmt(median_inf(c[5]))} |")
     return lines, frac
 
 
