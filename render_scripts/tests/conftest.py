@@ -15,6 +15,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 
 from render_scripts import ycb  # noqa: E402
+from render_scripts.testing import missing_data  # noqa: E402,F401
 
 
 def box_mesh(half, texture=None, color=(0.8, 0.8, 0.8)) -> ycb.ObjectMesh:
@@ -59,11 +60,6 @@ def quad_mesh(corners, uv=None, texture=None, color=(0.8, 0.8, 0.8)) -> ycb.Obje
     return ycb.ObjectMesh("quad", verts, faces, normals, uv=uvv, texture=texture, color=color)
 
 
-def missing_data(message: str):
-    """Skip a test whose data is missing; with ``CI=true`` in the environment, fail it instead."""
-    if os.environ.get("CI", "").lower() == "true":
-        pytest.fail(f"{message} (CI=true: missing data fails)")
-    pytest.skip(message)
 
 
 @pytest.fixture(scope="session")

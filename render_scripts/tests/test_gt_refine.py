@@ -18,7 +18,7 @@ pytest.importorskip("cv2")
 
 from render_scripts import gt_observe, gt_refine, gt_report  # noqa: E402
 
-from conftest import missing_data  # noqa: E402
+from render_scripts.testing import missing_data  # noqa: E402
 
 
 def test_colour_projection_jacobians_match_finite_differences():
