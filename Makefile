@@ -15,8 +15,10 @@ APT_PKGS := libosmesa6 libllvm19 mesa-vulkan-drivers fonts-dejavu-core
 APT_PKGS += libusb-1.0-0 libgl1 libegl1 libgomp1
 export PYOPENGL_PLATFORM ?= osmesa
 OBJ    ?= 006_mustard_bottle
+# what `make demo` says its build takes from a fresh clone (measured: make demo on a fresh clone, 2 cores)
+DEMO_BUILD_TIME := about 3 min
 
-.PHONY: help setup setup-apt setup-venv build build-release test test-rust test-python demo fetch-ycb check-data
+.PHONY: help setup setup-apt setup-venv build build-release test test-rust test-python demo fetch-ycb check-data python
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | column -t -s $$'\t'
@@ -34,9 +36,10 @@ setup-apt: ## apt packages the renderers and plots need (osmesa, llvm19, vulkan 
 
 setup-venv: $(VENV)/.installed ## the Python venv at .venv from render_scripts/ and harness/py/ requirements.txt
 
-$(VENV)/.installed: render_scripts/requirements.txt harness/py/requirements.txt
+$(VENV)/.installed: render_scripts/requirements.txt harness/py/requirements.txt python/requirements.txt
 	@test -x $(PY) || python3 -m venv $(VENV)
-	$(PY) -m pip install -q --disable-pip-version-check -r render_scripts/requirements.txt -r harness/py/requirements.txt
+	$(PY) -m pip install -q --disable-pip-version-check -r render_scripts/requirements.txt -r harness/py/requirements.txt \
+	  -r python/requirements.txt
 	@touch $@
 
 build: ## build the workspace (debug profile, dependencies optimised)
@@ -45,6 +48,15 @@ build: ## build the workspace (debug profile, dependencies optimised)
 build-release: ## build the pixtrack binary with full optimisation
 	$(CARGO) build --release --bin pixtrack
 
+# The Python package `pixtrack` (python/: PyO3 bindings, one abi3 wheel for CPython >= 3.9), built by maturin in
+# the release profile (sharing the release build's compiled crates) and installed into the venv.
+WHEEL_DIR := $(or $(CARGO_TARGET_DIR),target)/wheels
+python: setup-venv ## the `pixtrack` Python package (Tracker, render, metrics, ycb) built with maturin and installed into .venv
+	@rm -f $(WHEEL_DIR)/pixtrack-*.whl
+	$(PY) -m maturin build --release --quiet -m python/Cargo.toml -o $(WHEEL_DIR)
+	$(PY) -m pip install -q --disable-pip-version-check --force-reinstall --no-deps $(WHEEL_DIR)/pixtrack-*.whl
+	@$(PY) -c 'import pixtrack; print("python: pixtrack", pixtrack.BUILD, "in $(VENV)")'
+
 test: setup test-rust test-python ## every Rust and Python test (what CI runs)
 
 test-rust:
@@ -52,10 +64,9 @@ test-rust:
 	  $(CARGO) nextest run --workspace --no-fail-fast; \
 	else $(CARGO) test --workspace --no-fail-fast; fi
 
-test-python:
-	@if ls render_scripts/tests/test_*.py >/dev/null 2>&1; then \
-	  $(PY) -m pytest -q -rs render_scripts/tests harness/py/tests; \
-	else echo "test-python: no Python tests yet (render_scripts/tests/test_*.py)"; fi
+# python/tests compare the package with the release binary's `pixtrack eval`
+test-python: python build-release
+	$(PY) -m pytest -q -rs render_scripts/tests harness/py/tests python/tests
 
 check-data: ## say where the YCB data is, or how to get it
 	@if [ -z "$(YCB_ROOT)" ] || [ ! -d "$(YCB_ROOT)/models" ]; then \
@@ -66,8 +77,14 @@ check-data: ## say where the YCB data is, or how to get it
 fetch-ycb: setup-venv ## download the YCB google_16k models of the 21 YCB-Video objects into $(YCB_DEST)
 	$(PY) -m render_scripts.fetch_ycb --dest $(or $(YCB_DEST),work/ycb)
 
-demo: setup build-release ## the main job on an embedded default (no external data)
-	$(RELEASE_BIN) demo
+# The demo needs the release binary only (no apt package, no venv). Each step says what it does and how long it
+# takes on 2 cores: from a fresh clone the build compiles every dependency once (the part that cannot be avoided;
+# `make test` and the other targets reuse it), then the demo runs in about a minute.
+demo: ## the main job on an embedded default (no external data): the release build, then about 1 min of demo
+	@echo "demo: step 1/2: building $(RELEASE_BIN) -- $(DEMO_BUILD_TIME) on 2 cores from a fresh clone (every dependency is compiled once; later builds take seconds)"
+	@s=$$(date +%s); $(MAKE) --no-print-directory build-release || exit 1; echo "demo: built in $$(( $$(date +%s) - s )) s"
+	@echo "demo: step 2/2: the demo -- about 1 min on 2 cores: a procedural box, its NeRF trained and baked, 60 frames tracked in RGB and RGB-D"
+	@s=$$(date +%s); $(RELEASE_BIN) demo || exit 1; echo "demo: ran in $$(( $$(date +%s) - s )) s"
 
 # --- render_scripts targets ---
 # Synthetic data from render_scripts/ (Python, .venv). Outputs go under work/ (git-ignored); each
@@ -374,6 +391,7 @@ real-overlays:
 	  $(PIXTRACK) overlay --dataset $(REAL_ROOT) --video $$v --frame $$f --objects $$objs --method pixtrack --mode $$mode \
 	    --run-csv $(REAL_OUT)/none/frames.csv.gz --out $(REAL_OUT)/overlays/$${v}_$$(printf %06d $$f)_$$mode.jpg > /dev/null || exit 1; \
 	done; done; done
+	@for m in rgb rgbd; do $(PIXTRACK) overlay --dataset $(REAL_ROOT) --run-csv $(REAL_OUT)/none/frames.csv.gz --method pixtrack --mode $$m --tracks $(REAL_OUT)/tracks --formats gif > /dev/null || exit 1; done
 	@echo "real: overlays in $(REAL_OUT)/overlays/ (green = GT, magenta = pixtrack's estimate, no relocalisation)"
 # --- end real targets ---
 # --- baselines targets ---

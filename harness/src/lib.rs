@@ -35,6 +35,7 @@ pub mod run_data;
 pub mod run_protocol;
 pub mod summary;
 pub mod table;
+pub mod track_video;
 pub mod worker;
 
 pub use error::{HarnessError, Result};

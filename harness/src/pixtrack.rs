@@ -375,6 +375,8 @@ pub struct PixTrack {
     /// Other objects' estimates ([`PixTrackConfig::occluder_runs`]) and this tracker's object, whose own rows
     /// there are left out.
     occluders: Option<(Arc<Occluders>, String)>,
+    /// The refinement report of the last step (`None` before the first, or when its refinement returned an error).
+    last_report: Option<RefineReport>,
 }
 
 /// The ablations of `make ablations`, each one switch of [`PixTrackConfig`] in the one tracker loop.
@@ -664,6 +666,7 @@ impl PixTrack {
             mode,
             roi_from_pose,
             occluders: None,
+            last_report: None,
         }
     }
 }
@@ -685,6 +688,12 @@ fn extractor_for(
 }
 
 impl PixTrack {
+    /// The refinement report of the last [`TrackStep::step`]: per pass and level, iterations, costs and
+    /// terminations (`None` before the first step, or when that step's refinement returned an error).
+    pub fn last_report(&self) -> Option<&RefineReport> {
+        self.last_report.as_ref()
+    }
+
     /// The reference renderer (the reference cache in front of the template when the cache is on).
     pub fn renderer(&self) -> &dyn ReferenceRenderer {
         self.renderer.as_ref()
@@ -824,10 +833,12 @@ impl TrackStep<Frame> for PixTrack {
                 // wall time of the preparation (reference and query features overlap)
                 info.ms_features = rep.prepare_seconds * 1000.0 + query.extract_seconds * 1000.0;
                 info.ms_optimize = rep.align_seconds * 1000.0;
+                self.last_report = Some(rep);
             }
             Err(e) => {
                 info.failure = Some(format!("refine: {e}"));
                 self.previous = None;
+                self.last_report = None;
             }
         }
         if let Some(why) = &info.failure {

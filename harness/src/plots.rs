@@ -28,7 +28,7 @@ const FONT_CANDIDATES: [&str; 5] = [
 static FONT: OnceLock<std::result::Result<PathBuf, String>> = OnceLock::new();
 
 /// Registers the plot font once; the error names the paths tried.
-fn ensure_font() -> Result<()> {
+pub(crate) fn ensure_font() -> Result<()> {
     let r = FONT.get_or_init(|| {
         let mut tried: Vec<PathBuf> = Vec::new();
         if let Some(p) = std::env::var_os("PIXTRACK_FONT") {

@@ -101,6 +101,11 @@ pub struct Args {
     /// YCB root (models, poses/index.json). Default: $YCB_ROOT, else ../shared/ycb.
     #[arg(long)]
     pub ycb_root: Option<PathBuf>,
+    /// Also write one animated overlay per track into <out>/overlays/ (`<video>_<object>_<mode>.gif`, and `.mp4`
+    /// where ffmpeg is on the PATH): the frames with the model's contour at the GT and at the estimate, and their
+    /// ADD, rotation error and PRJ (as `pixtrack overlay --tracks`).
+    #[arg(long)]
+    pub overlay: bool,
     /// `--device` (the pixtrack method).
     #[command(flatten)]
     pub device: super::device::DeviceArgs,
@@ -424,5 +429,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let summaries = super::merge::write_run_outputs(&args.out, &records, frames.as_ref())?;
     eprintln!("{n} frames scored; {} rows in {}", records.len(), cfg.out_csv.display());
     print!("{}", harness::table::detail_table_md(&summaries));
+    if args.overlay {
+        let dir = args.out.join("overlays");
+        let video = harness::track_video::VideoConfig::default();
+        let (sel, formats) = (
+            super::overlay::Selection::default(),
+            super::overlay::Formats::gif_and_mp4(),
+        );
+        super::overlay::write_tracks(&cfg.dataset, &root, &records, &sel, &dir, &video, formats)?;
+    }
     Ok(())
 }
