@@ -3,5 +3,6 @@
 mod baselines_cli;
 mod device_cli;
 mod inspect;
+mod overlay_cli;
 mod refine_real;
 mod results_cli;

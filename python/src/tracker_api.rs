@@ -92,7 +92,7 @@ pub fn parse_mode(mode: &str) -> PyResult<Mode> {
 }
 
 /// One object tracked through frames of one camera.
-#[pyclass(module = "pixtrack._native", unsendable)]
+#[pyclass(module = "pixtrack._native")]
 pub struct Tracker {
     inner: PixTrack,
     k: Matrix3<f64>,

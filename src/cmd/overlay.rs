@@ -104,7 +104,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         return Ok(());
     }
     let out = args.out.as_ref().expect("clap: --out or --tracks");
-    let tracks = sel.tracks(&records).with_context(|| format!("{}", csv.display()))?;
+    let tracks = sel.tracks(&records);
     let key = match tracks.as_slice() {
         [one] => one.clone(),
         [] => bail!("{}: no row matches {}", csv.display(), sel.describe()),
@@ -232,14 +232,9 @@ impl Selection {
     }
 
     /// The tracks of `records` this selection keeps, sorted.
-    pub fn tracks(&self, records: &[FrameRecord]) -> anyhow::Result<Vec<TrackKey>> {
-        Ok(records
-            .iter()
-            .filter(|r| self.keeps(r))
-            .map(TrackKey::of)
-            .collect::<BTreeSet<_>>()
-            .into_iter()
-            .collect())
+    pub fn tracks(&self, records: &[FrameRecord]) -> Vec<TrackKey> {
+        let keys: BTreeSet<TrackKey> = records.iter().filter(|r| self.keeps(r)).map(TrackKey::of).collect();
+        keys.into_iter().collect()
     }
 }
 
@@ -254,7 +249,7 @@ pub fn write_tracks(
     cfg: &VideoConfig,
     formats: Formats,
 ) -> anyhow::Result<Vec<PathBuf>> {
-    let tracks = sel.tracks(records)?;
+    let tracks = sel.tracks(records);
     if tracks.is_empty() {
         bail!("no row matches {}", sel.describe());
     }
