@@ -48,6 +48,8 @@ impl TuningArgs {
         if let Some(j) = &self.method_json {
             *cfg = merged_config(cfg, j).with_context(|| format!("--method-json {j}"))?;
         }
+        cfg.validate()
+            .context("the pixtrack method's configuration (--align, --strides, --method-json)")?;
         Ok(())
     }
     /// Opens `--device` and records it in `cfg` (after [`TuningArgs::apply`]: it overrides --method-json's).
