@@ -42,8 +42,10 @@ $(VENV)/.installed: render_scripts/requirements.txt harness/py/requirements.txt 
 	  -r python/requirements.txt
 	@touch $@
 
+# The Python package's crate (python/) has no Rust tests: `make python` builds it, in the release profile only.
+RUST_CRATES := --workspace --exclude pixtrack-py
 build: ## build the workspace (debug profile, dependencies optimised)
-	$(CARGO) build --workspace --all-targets
+	$(CARGO) build $(RUST_CRATES) --all-targets
 
 build-release: ## build the pixtrack binary with full optimisation
 	$(CARGO) build --release --bin pixtrack
@@ -61,8 +63,8 @@ test: setup test-rust test-python ## every Rust and Python test (what CI runs)
 
 test-rust:
 	@if $(CARGO) nextest --version >/dev/null 2>&1; then \
-	  $(CARGO) nextest run --workspace --no-fail-fast; \
-	else $(CARGO) test --workspace --no-fail-fast; fi
+	  $(CARGO) nextest run $(RUST_CRATES) --no-fail-fast; \
+	else $(CARGO) test $(RUST_CRATES) --no-fail-fast; fi
 
 # python/tests compare the package with the release binary's `pixtrack eval`
 test-python: python build-release
