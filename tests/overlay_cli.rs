@@ -39,7 +39,14 @@ fn eval_overlay_writes_one_animation_per_track_and_overlay_animates_one() {
     let run = dir.path().join("run");
     let out = pixtrack()
         .args(["eval", "--method", "hold", "--dataset", r, "--ycb-root", r])
-        .args(["--objects", "006_mustard_bottle,004_sugar_box", "--videos", "0001", "--frames", "1:4"])
+        .args([
+            "--objects",
+            "006_mustard_bottle,004_sugar_box",
+            "--videos",
+            "0001",
+            "--frames",
+            "1:4",
+        ])
         .args(["--mode", "rgbd", "--reloc", "none", "--overlay", "--out"])
         .arg(&run)
         .output()
@@ -74,7 +81,10 @@ fn eval_overlay_writes_one_animation_per_track_and_overlay_animates_one() {
     // two tracks match without --object: a one-line error naming them and --tracks
     let o = overlay(&["--video", "0001"], &one);
     let msg = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && msg.contains("2 tracks") && msg.contains("--tracks"), "{msg}");
+    assert!(
+        !o.status.success() && msg.contains("2 tracks") && msg.contains("--tracks"),
+        "{msg}"
+    );
     assert_eq!(msg.trim().lines().count(), 1, "{msg}");
     // a still's format for an animation
     let o = overlay(&["--object", "004_sugar_box"], &dir.path().join("x.png"));
