@@ -47,15 +47,25 @@ fn main() {
         "cargo:rustc-env=PIXTRACK_MODIFIED={}",
         modified.map_or("unknown", |m| if m { "true" } else { "false" })
     );
-    // Run again when the commit moves or the code changes (cargo scans directories recursively).
+    // Run again when the commit moves or the code changes (cargo scans directories recursively): HEAD in the
+    // checkout's git folder, the branch's ref and packed-refs in the common one (a `git worktree` keeps its refs
+    // there, not beside its HEAD).
     if let Some(dir) = git(&root, &["rev-parse", "--absolute-git-dir"]) {
         let dir = PathBuf::from(dir);
+        let common = git(&root, &["rev-parse", "--git-common-dir"])
+            .map(|c| root.join(c))
+            .unwrap_or_else(|| dir.clone());
+        let mut watch = vec![dir.join("HEAD"), common.join("packed-refs")];
+        if let Some(branch) = git(&root, &["symbolic-ref", "-q", "HEAD"]) {
+            let loose = common.join(&branch);
+            // a packed ref has no file until the next commit writes one: watch its folder then
+            watch.push(match loose.parent() {
+                Some(parent) if !loose.exists() => parent.to_path_buf(),
+                _ => loose,
+            });
+        }
         // only paths that exist: a missing one makes cargo run this script on every build
-        for p in ["HEAD", "packed-refs", "refs/heads"]
-            .map(|p| dir.join(p))
-            .iter()
-            .filter(|p| p.exists())
-        {
+        for p in watch.iter().filter(|p| p.exists()) {
             println!("cargo:rerun-if-changed={}", p.display());
         }
     }
