@@ -1,7 +1,7 @@
 //! Finding the YCB data: `--ycb-root`, else `$YCB_ROOT`, else `../shared/ycb` next to the working directory or
-//! one of its parents, else `../shared/ycb` next to the checkout the binary was built from (so that a binary from
-//! `cargo install --path .` finds the data the Makefile targets use, wherever it runs). Without any, the error says
-//! how to get the official files.
+//! one of its parents, else next to the checkout the binary was built from or one of its parents (so that a binary
+//! from `cargo install --path .` finds the data the Makefile targets use, wherever it runs). Without any, the error
+//! says how to get the official files.
 
 use crate::error::{DatasetError, Result};
 use crate::image_sets::read_classes;
@@ -22,7 +22,7 @@ pub struct YcbRoot {
 
 impl YcbRoot {
     /// Uses `explicit` when given, else `$YCB_ROOT`, else the first `../shared/ycb` found from the working
-    /// directory upwards, else the one beside the checkout this crate was compiled in.
+    /// directory upwards, else the first from the checkout this crate was compiled in upwards.
     pub fn discover(explicit: Option<&Path>) -> Result<Self> {
         if let Some(p) = explicit {
             return Self::at(p);
@@ -31,15 +31,12 @@ impl YcbRoot {
             return Self::at(Path::new(&p));
         }
         let cwd = std::env::current_dir().map_err(|e| DatasetError::io(Path::new("."), e))?;
-        for dir in cwd.ancestors() {
+        let checkout = Path::new(env!("CARGO_MANIFEST_DIR"));
+        for dir in cwd.ancestors().chain(checkout.ancestors()) {
             let cand = dir.join("../shared/ycb");
             if cand.join("models").is_dir() {
                 return Self::at(&cand);
             }
-        }
-        let beside_checkout = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/ycb");
-        if beside_checkout.join("models").is_dir() {
-            return Self::at(&beside_checkout);
         }
         Err(DatasetError::not_found_hint(
             &cwd.join("../shared/ycb"),
