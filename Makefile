@@ -15,8 +15,10 @@ APT_PKGS := libosmesa6 libllvm19 mesa-vulkan-drivers fonts-dejavu-core
 APT_PKGS += libusb-1.0-0 libgl1 libegl1 libgomp1
 export PYOPENGL_PLATFORM ?= osmesa
 OBJ    ?= 006_mustard_bottle
-# what `make demo` says its build takes from a fresh clone (measured: make demo on a fresh clone, 2 cores)
-DEMO_BUILD_TIME := about 3 min
+# what `make demo` says its steps take (measured: /usr/bin/time make demo on two fresh clones, 2 cores shared with
+# other jobs at load average 7-20: build 1230 and 1279 s, demo 276 and 262 s)
+DEMO_BUILD_TIME := 21 min at load 7-20 on 2 shared cores
+DEMO_RUN_TIME := 4.5 min at load 7-20 on 2 shared cores
 
 .PHONY: help setup setup-apt setup-venv build build-release test test-rust test-python demo fetch-ycb check-data cluster-test memory python
 
@@ -100,12 +102,12 @@ fetch-ycb: setup-venv ## download the YCB google_16k models of the 21 YCB-Video 
 	$(PY) -m render_scripts.fetch_ycb --dest $(or $(YCB_DEST),work/ycb)
 
 # The demo needs the release binary only (no apt package, no venv). Each step says what it does and how long it
-# takes on 2 cores: from a fresh clone the build compiles every dependency once (the part that cannot be avoided;
-# `make test` and the other targets reuse it), then the demo runs in about a minute.
-demo: ## the main job on an embedded default (no external data): the release build, then about 1 min of demo
-	@echo "demo: step 1/2: building $(RELEASE_BIN) -- $(DEMO_BUILD_TIME) on 2 cores from a fresh clone (every dependency is compiled once; later builds take seconds)"
+# takes: from a fresh clone the build compiles every dependency once (the part that cannot be avoided; `make test`
+# and the other targets reuse it), then the demo runs.
+demo: ## the main job on an embedded default (no external data): the release build, then the demo
+	@echo "demo: step 1/2: building $(RELEASE_BIN) -- from a fresh clone every dependency is compiled once, the part that cannot be avoided ($(DEMO_BUILD_TIME)); later builds take seconds"
 	@s=$$(date +%s); $(MAKE) --no-print-directory build-release || exit 1; echo "demo: built in $$(( $$(date +%s) - s )) s"
-	@echo "demo: step 2/2: the demo -- about 1 min on 2 cores: a procedural box, its NeRF trained and baked, 60 frames tracked in RGB and RGB-D"
+	@echo "demo: step 2/2: the demo -- a procedural box, its NeRF trained and baked, 60 frames tracked in RGB and RGB-D ($(DEMO_RUN_TIME))"
 	@s=$$(date +%s); $(RELEASE_BIN) demo || exit 1; echo "demo: ran in $$(( $$(date +%s) - s )) s"
 
 # --- render_scripts targets ---
