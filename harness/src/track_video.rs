@@ -205,11 +205,14 @@ pub fn picture(
     out
 }
 
+/// One caption line: its words, each with its colour and width in pixels.
+type CaptionLine = Vec<(String, [u8; 3], u32)>;
+
 /// The caption's words broken into lines that fit `width` pixels (a word wider than a line gets its own).
-fn caption_lines(caption: &Caption, width: u32) -> Result<Vec<Vec<(String, [u8; 3], u32)>>> {
+fn caption_lines(caption: &Caption, width: u32) -> Result<Vec<CaptionLine>> {
     crate::plots::ensure_font()?;
     let style = TextStyle::from(("sans-serif", FONT_PX as f64).into_font());
-    let mut lines: Vec<Vec<(String, [u8; 3], u32)>> = vec![Vec::new()];
+    let mut lines: Vec<CaptionLine> = vec![Vec::new()];
     let space = text_width(" ", &style)?.max(3) * 2;
     let mut used = 0;
     for (word, color) in caption.words() {
