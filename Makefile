@@ -15,10 +15,10 @@ APT_PKGS := libosmesa6 libllvm19 mesa-vulkan-drivers fonts-dejavu-core
 APT_PKGS += libusb-1.0-0 libgl1 libegl1 libgomp1
 export PYOPENGL_PLATFORM ?= osmesa
 OBJ    ?= 006_mustard_bottle
-# what `make demo` says its steps take (measured: /usr/bin/time make demo on two fresh clones, 2 cores shared with
-# other jobs at load average 7-20: build 1230 and 1279 s, demo 276 and 262 s)
-DEMO_BUILD_TIME := 21 min at load 7-20 on 2 shared cores
-DEMO_RUN_TIME := 4.5 min at load 7-20 on 2 shared cores
+# what `make demo` says its steps take (measured: /usr/bin/time make demo on fresh clones, 2 cores shared with other
+# jobs: build 432 s and demo 55 s at load 5 falling to 2; build 1230 and 1279 s, demo 276 and 262 s at load 7-20)
+DEMO_BUILD_TIME := 7 min at load 2-5 on 2 cores, 21 min at load 7-20
+DEMO_RUN_TIME := 1 min at load 2-5 on 2 cores, 4.5 min at load 7-20
 
 .PHONY: help setup setup-apt setup-venv build build-release test test-rust test-python demo fetch-ycb check-data cluster-test memory python
 
