@@ -6,6 +6,7 @@ mod cluster;
 mod config_doc;
 mod device_cli;
 mod inspect;
+mod overlay_cli;
 mod refine_real;
 mod rescore_refined;
 mod results_cli;

@@ -38,6 +38,7 @@ pub mod run_lock;
 pub mod run_protocol;
 pub mod summary;
 pub mod table;
+pub mod track_video;
 pub mod worker;
 
 pub use error::{HarnessError, Result};
