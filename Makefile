@@ -180,7 +180,7 @@ gt-audit: setup-venv ## GT audit of the real clips $(GT_AUDIT_VIDEOS), checked f
 # --- end render_scripts targets ---
 
 # --- nerf targets ---
-# Object NeRF (issue 4): `make nerf OBJ=006_mustard_bottle` renders the views (render_scripts' `views` target,
+# Object NeRF: `make nerf OBJ=006_mustard_bottle` renders the views (render_scripts' `views` target,
 # skipped when already rendered), trains the asset into work/objects/$(OBJ) and evaluates it on the held-out
 # views (metrics into the manifest and results/nerf.md). NERF_ARGS go to `pixtrack nerf train` (e.g. --steps 1500).
 # The asset goes to $(NERF_DIR)/$(OBJ) (default work/objects/$(OBJ), next to its views), e.g. NERF_DIR=work/nerf_v2.
@@ -224,7 +224,7 @@ bench-nerf: build-release ## NeRF benchmarks (medians): box training time to qua
 	done
 # --- end nerf targets ---
 # --- harness targets ---
-# Evaluation on the digital twins (issue 6). Runs go under $(RUNS) (git-ignored); tables into results/.
+# Evaluation on the digital twins. Runs go under $(RUNS) (git-ignored); tables into results/.
 # Tracks of our protocol, per object (3 videos each); frames $(EVAL_FRAMES) of each.
 PAPER_OBJECTS ?= 003_cracker_box 004_sugar_box 006_mustard_bottle 021_bleach_cleanser 035_power_drill
 EVAL_FRAMES   ?= 1:600
@@ -544,7 +544,7 @@ realism-runs:
 # --- end real targets ---
 # --- baselines targets ---
 # Every method on the same twin frames, interleaved per object so that their fps are measured under the same load
-# (issue 7): pixtrack (NeRF template), keyframes (static training view as the reference), icp (RGB-D, Open3D),
+# pixtrack (NeRF template), keyframes (static training view as the reference), icp (RGB-D, Open3D),
 # pnp (RGB, OpenCV SIFT over the training views) and hold (the floor). Runs under $(RUNS)/baselines/ skip what is
 # complete and resume what is partial; `rm -rf $(RUNS)/baselines` for a fresh timing. BASE_* select a subset.
 BASE_OBJECTS ?= $(PAPER_OBJECTS)
@@ -569,7 +569,7 @@ baselines: build-release setup-venv ## pixtrack, keyframes, icp, pnp, hold on th
 	$(PIXTRACK) table results/baselines_frames/*.csv.gz --method pixtrack --baselines results/baselines.md --note "$(BASE_NOTE)"
 # --- end baselines targets ---
 # --- basin targets ---
-# Basin of convergence of single-frame refinement (issue 5): real frames of ../shared/ycb/real/0050 (NeRF and mesh
+# Basin of convergence of single-frame refinement: real frames of ../shared/ycb/real/0050 (NeRF and mesh
 # templates, 1 cm / 3°, 2 cm / 5°, 5 cm / 10°) and five rendered twin frames per paper object -> results/basin.md.
 # A measurement, not a test (about 4 min on 2 cores with 30 trials per real case, once its inputs exist). BASIN_ARGS
 # go to `pixtrack basin` (e.g. --trials 100 --templates nerf). Its inputs are made first where missing

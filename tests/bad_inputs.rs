@@ -909,42 +909,7 @@ fn refine_checks_its_start() {
 
 // ---- table and merge ----
 
-fn row(video: &str, frame: u32, add_mm: f64) -> FrameRecord {
-    let gt = geometry::pose_from_rt(Matrix3::identity(), Vector3::new(0.0, 0.0, 0.8));
-    let est = geometry::pose_from_rt(Matrix3::identity(), Vector3::new(add_mm / 1000.0, 0.0, 0.8));
-    FrameRecord {
-        method: "pixtrack".into(),
-        mode: "rgb".into(),
-        video: video.into(),
-        frame,
-        object: "006_mustard_bottle".into(),
-        status: Status::Ok,
-        relocalized: false,
-        add_mm,
-        adds_mm: add_mm,
-        rot_err_deg: 0.0,
-        trans_err_mm: add_mm,
-        cache_hit: false,
-        iterations: 3,
-        ms_render: 1.0,
-        ms_features: 1.0,
-        ms_optimize: 1.0,
-        ms_total: 10.0,
-        est: pose_to_field(&est),
-        gt: pose_to_field(&gt),
-        reason: String::new(),
-        prj_px: Some(1.0),
-        along_ray_mm: Some(0.0),
-        across_ray_mm: Some(add_mm),
-    }
-}
-
-fn write_csv(path: &Path, rows: &[FrameRecord]) {
-    let mut w = RecordWriter::append(path).unwrap();
-    for r in rows {
-        w.write(r).unwrap();
-    }
-}
+use crate::results_cli::{row, write_csv};
 
 /// `pixtrack table` and `pixtrack merge` on `inputs`: both must refuse them with every one of `needles`.
 #[track_caller]

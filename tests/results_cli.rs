@@ -7,7 +7,8 @@ use harness::records::{pose_to_field, FrameRecord, RecordWriter};
 use nalgebra::{Matrix3, Vector3};
 use std::path::Path;
 
-fn row(video: &str, frame: u32, add_mm: f64) -> FrameRecord {
+/// A scored row of the mustard in `video` at `frame`, `add_mm` off along x (the table and merge tests' fixture).
+pub(crate) fn row(video: &str, frame: u32, add_mm: f64) -> FrameRecord {
     let gt = geometry::pose_from_rt(Matrix3::identity(), Vector3::new(0.0, 0.0, 0.8));
     let est = geometry::pose_from_rt(Matrix3::identity(), Vector3::new(add_mm / 1000.0, 0.0, 0.8));
     FrameRecord {
@@ -37,7 +38,8 @@ fn row(video: &str, frame: u32, add_mm: f64) -> FrameRecord {
     }
 }
 
-fn write_csv(path: &Path, rows: &[FrameRecord]) {
+/// Appends `rows` to the per-frame CSV at `path`.
+pub(crate) fn write_csv(path: &Path, rows: &[FrameRecord]) {
     let mut w = RecordWriter::append(path).unwrap();
     for r in rows {
         w.write(r).unwrap();

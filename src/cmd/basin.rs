@@ -276,7 +276,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if !real_results.is_empty() {
         writeln!(
             md,
-            "## Real frames ({}, `{}`)\n\nTarget (issue 5): ADD < 5 % of the diameter in ≥ 80 % of trials at 2 cm / 5° \
+            "## Real frames ({}, `{}`)\n\nTarget: ADD < 5 % of the diameter in ≥ 80 % of trials at 2 cm / 5° \
              (✓/✗), in RGB and (000629) RGB-D, for every object. Templates: `nerf` = the object's baked NeRF \
              (`{}`/<object>), the paper's method; `mesh` = the textured YCB mesh.\n",
             gt.frames.first().map_or("", |f| f.video.as_str()),
@@ -288,7 +288,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if !twin_results.is_empty() {
         writeln!(
             md,
-            "\n## Rendered frames (digital twins, `{}`, frames {})\n\nTarget (issue 5): from 1 cm / 3° starts, RGB \
+            "\n## Rendered frames (digital twins, `{}`, frames {})\n\nTarget: from 1 cm / 3° starts, RGB \
              within 2 mm / 0.2° and RGB-D within 1 mm / 0.1° in ≥ 95 % of trials. `nerf` is the method; `mesh` \
              (the twins' own renderer's mesh) shows what the loop reaches without the NeRF asset's error. Δt, Δr: \
              translation and rotation error after refinement; along ray / about ray: their signed parts along the \

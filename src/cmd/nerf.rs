@@ -523,7 +523,7 @@ z-depth error (mm) against the mesh's rendered depth where both have a surface (
 `hash` = the trained hash-grid NeRF, `baked` = the sparse brick grid the tracker renders from. `train s` is the
 training loop's wall time / the process's CPU time (user + system, all threads) during it, with the machine's
 1-minute load average at its start and end (`load`); `render ms` is the median wall time of one baked test-crop
-render during the evaluation, `load s` the asset load time. Targets (issue 4): PSNR ≥ 30 dB, depth median ≤ 2 mm,
+render during the evaluation, `load s` the asset load time. Targets: PSNR ≥ 30 dB, depth median ≤ 2 mm,
 IoU ≥ 0.98, training ≤ 3 min, baked crop ≤ 20 ms, load < 1 s.
 
 | object | train views | steps | train s wall / CPU | load | PSNR hash / baked | SSIM hash / baked | IoU hash / baked | depth med / p90 mm hash | depth med / p90 mm baked | baked render ms | load s | bricks | points | format | host |

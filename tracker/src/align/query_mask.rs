@@ -1,4 +1,4 @@
-//! The query's segmentation mask (issue 5, item 5): the reference's rendered opacity at the previous pose,
+//! The query's segmentation mask: the reference's rendered opacity at the previous pose,
 //! thresholded and dilated, restricts which query pixels may be sampled.
 //!
 //! # Contract
